@@ -1,0 +1,7 @@
+# The episode loop around the stages.
+max_steps_base: 1500          # step cap = base + per_m2 * ground-truth open area ("large, scaled
+max_steps_per_m2: 15          #   with scene area"): exploration should end by `complete`
+stuck_steps: 150              # no robot moved for this many steps -> done_reason "stuck"
+replan_when_idle: true        # plan early when a robot reached its goal or has none
+goal_reached_m: 0.3           # a robot within this distance of its goal has reached it
+coverage_thresholds: [0.9, 0.95]   # record the steps at which coverage first reaches these

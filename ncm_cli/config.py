@@ -1,0 +1,89 @@
+"""Compose the run configuration from ``conf/`` with Hydra, and turn it into typed specs.
+
+Configs are the single source of parameters: modules receive either a typed spec built
+here or the relevant ``DictConfig`` section, never hard-coded numbers.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+from omegaconf import DictConfig, OmegaConf
+
+from ncm_cli.errors import NcmError
+from ncm_cli.types import CameraSpec, MotionSpec, RobotSpec
+
+
+def config_dir() -> Path:
+    """``conf/`` of an installed wheel (packaged as ncm_cli/conf) or of a source checkout."""
+    here = Path(__file__).resolve().parent
+    for candidate in (here / "conf", here.parent / "conf"):
+        if (candidate / "config.yaml").is_file():
+            return candidate
+    raise NcmError(f"ncm's config tree is missing (looked in {here / 'conf'} and {here.parent / 'conf'})")
+
+
+def group_choices(group: str) -> list[str]:
+    folder = config_dir() / group
+    return sorted(p.stem for p in folder.glob("*.yaml") if not p.stem.startswith("_")) if folder.is_dir() else []
+
+
+def compose(overrides: list[str] | None = None, config_name: str = "config") -> DictConfig:
+    """Compose ``config_name`` plus Hydra overrides; bad overrides raise a one-line NcmError."""
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+    from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
+
+    overrides = list(overrides or [])
+    GlobalHydra.instance().clear()
+    try:
+        with initialize_config_dir(config_dir=str(config_dir()), version_base=None):
+            cfg = hydra_compose(config_name=config_name, overrides=overrides)
+    except (HydraException, OmegaConfBaseException, ValueError) as exc:
+        raise NcmError(_one_line_hydra_error(str(exc), overrides)) from None
+    finally:
+        GlobalHydra.instance().clear()
+    OmegaConf.set_readonly(cfg, False)
+    OmegaConf.set_struct(cfg, True)
+    return cfg
+
+
+def _one_line_hydra_error(message: str, overrides: list[str]) -> str:
+    missing_group = re.search(r"Could not find '([\w/]+)/([^']+)'", message)
+    if missing_group:
+        group, choice = missing_group.groups()
+        valid = ", ".join(group_choices(group)) or "none"
+        return f"unknown {group} '{choice}'; valid choices: {valid}"
+    missing_key = re.search(r"Could not override '([^']+)'", message) or re.search(
+        r"Key '([^']+)' (?:is not in struct|not in)", message
+    )
+    if missing_key:
+        key = missing_key.group(1)
+        top = key.split(".")[0]
+        hint = f"; config groups: {', '.join(_groups())}" if top in _groups() else ""
+        return f"unknown config key '{key}'{hint} (see `ncm <command> --cfg` for valid keys)"
+    if "mismatched input" in message or "no viable alternative" in message or "token recognition" in message:
+        return f"cannot parse overrides {' '.join(overrides)!r}: write them as key=value"
+    first = next((line.strip() for line in message.splitlines() if line.strip()), message)
+    return f"bad config: {first}"
+
+
+def _groups() -> list[str]:
+    return sorted(p.name for p in config_dir().iterdir() if p.is_dir())
+
+
+def robot_spec(cfg: DictConfig) -> RobotSpec:
+    r = cfg.robot
+    return RobotSpec(
+        radius=float(r.radius),
+        height=float(r.height),
+        camera=CameraSpec(**OmegaConf.to_container(r.camera)),
+        motion=MotionSpec(**OmegaConf.to_container(r.motion)),
+    )
+
+
+def to_yaml(cfg: DictConfig) -> str:
+    return OmegaConf.to_yaml(cfg, resolve=True)

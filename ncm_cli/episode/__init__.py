@@ -1,0 +1,261 @@
+"""One episode: scene -> sim -> mapping -> frontiers -> global planner -> local planner ->
+controller -> sim, until the map is complete, the step cap is hit, or no robot can move.
+
+The loop only talks to the stages through their public functions and the dataclasses in
+``ncm_cli.types``; it never knows which global planner runs.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+from typing import Protocol
+
+import numpy as np
+from omegaconf import DictConfig
+
+from ncm_cli.config import robot_spec
+from ncm_cli.controller import Controller
+from ncm_cli.frontiers import extract_frontiers, is_frontier
+from ncm_cli.geodesic import GeodesicOracle, GeodesicSettings
+from ncm_cli.local_planner import LocalPlanner
+from ncm_cli.mapping import Mapper
+from ncm_cli.planners import make_planner
+from ncm_cli.planners.base import PlanningContext, ReplanEvents
+from ncm_cli.scene import ground_truth_open, load_scene, sample_start_poses, size_bin_of
+from ncm_cli.sim import make_simulator
+from ncm_cli.types import Action, Assignment, FrontierSet, GridGeometry, Observation, OccupancyMap, Scene
+
+
+@dataclass
+class EpisodeResult:
+    scene: str
+    area_m2: float
+    size_bin: str
+    planner: str
+    robots: int
+    seed: int
+    sim: str
+    steps: int
+    coverage: float
+    done_reason: str
+    plan_ms_mean: float
+    plan_ms_p95: float
+    path_length_m: float
+    collisions: int
+    wall_s: float
+    steps_to_90: int  # -1 when never reached
+    steps_to_95: int
+    overlap_ratio: float
+    explored_m2: float
+    plans: int
+    coverage_curve: list[float] = field(default_factory=list, repr=False)  # per step
+
+    def row(self) -> dict:
+        out = asdict(self)
+        out.pop("coverage_curve")
+        return out
+
+
+class EpisodeObserver(Protocol):
+    """Receives the loop's data (episode logs, live views). Every method is optional."""
+
+    def on_reset(self, scene: Scene, cfg: DictConfig, obs: Observation, occ: OccupancyMap) -> None: ...
+    def on_plan(self, step: int, frontiers: FrontierSet, assignment: Assignment) -> None: ...
+    def on_step(self, step: int, obs: Observation, occ: OccupancyMap, waypoints: np.ndarray, metrics: dict) -> None: ...
+    def on_end(self, result: EpisodeResult, occ: OccupancyMap, frontiers: FrontierSet) -> None: ...
+
+
+def map_geometry(scene: Scene, cell_m: float) -> GridGeometry:
+    """The fused map covers the whole scene at the mapping resolution, whatever its size."""
+    width_m, height_m = scene.geometry.extent
+    shape = (int(np.ceil(height_m / cell_m - 1e-9)), int(np.ceil(width_m / cell_m - 1e-9)))
+    return GridGeometry(shape=shape, resolution=cell_m, origin=scene.geometry.origin)
+
+
+def resample_mask(mask: np.ndarray, src: GridGeometry, dst: GridGeometry) -> np.ndarray:
+    """A dst cell is set when at least half of the src cells inside it are set."""
+    rows, cols = np.nonzero(np.ones(src.shape, dtype=bool))
+    centres = src.cell_to_world(np.stack([rows, cols], axis=1))
+    target = dst.world_to_cell(centres)
+    ok = dst.inside(target)
+    flat = target[ok, 0] * dst.shape[1] + target[ok, 1]
+    total = np.bincount(flat, minlength=dst.shape[0] * dst.shape[1])
+    hits = np.bincount(flat, weights=mask.ravel()[ok].astype(np.float64), minlength=total.size)
+    return ((hits * 2 >= total) & (total > 0)).reshape(dst.shape)
+
+
+def max_steps_for(cfg_episode: DictConfig, open_area_m2: float) -> int:
+    return int(cfg_episode.max_steps_base + cfg_episode.max_steps_per_m2 * open_area_m2)
+
+
+def run_episode(cfg: DictConfig, scene_spec: str, seed: int, observer: EpisodeObserver | None = None) -> EpisodeResult:
+    wall_start = time.perf_counter()
+    scene = load_scene(scene_spec, cfg)
+    n = int(cfg.robots)
+    robot = robot_spec(cfg)
+    start_rng, planner_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2))
+    starts = sample_start_poses(scene, n, start_rng, cfg)
+
+    geometry = map_geometry(scene, float(cfg.mapping.cell_m))
+    truth = resample_mask(ground_truth_open(scene, starts), scene.geometry, geometry)
+    truth_cells = max(1, int(truth.sum()))
+    cell_area = geometry.resolution**2
+    max_steps = max_steps_for(cfg.episode, truth_cells * cell_area)
+
+    sim = make_simulator(cfg)
+    mapper = Mapper(geometry, robot, cfg.mapping)
+    local = LocalPlanner(geometry, robot, cfg.planner)
+    controller = Controller(cfg.controller, robot.motion)
+    planner = make_planner(cfg.planner)
+    geodesic_settings = GeodesicSettings.from_cfg(cfg.geodesic)
+    mapper.reset()
+    local.reset()
+    controller.reset(n)
+    planner.reset(n)
+
+    try:
+        obs = sim.reset(scene, starts, seed)
+        occ = mapper.update(obs)
+        if observer is not None and hasattr(observer, "on_reset"):
+            observer.on_reset(scene, cfg, obs, occ)
+
+        assignment = Assignment.none(n)
+        frontiers = FrontierSet(np.zeros((0, 2), np.int64), np.zeros((0, 2), np.int64), np.zeros(0, np.int64))
+        goal_reached = np.zeros(n, dtype=bool)
+        plan_ms: list[float] = []
+        coverage_curve: list[float] = []
+        thresholds = [float(t) for t in cfg.episode.coverage_thresholds]
+        first_reach = {t: -1 for t in thresholds}
+        path_length = 0.0
+        collisions = 0
+        still_steps = 0
+        done_reason = "max_steps"
+        goal_reached_m = float(cfg.episode.goal_reached_m)
+        plan_every = int(cfg.planner.plan_every)
+        last_plan_step = None
+
+        step = 0
+        while True:
+            robot_cells = geometry.world_to_cell(obs.poses[:, :2])
+            has_goal = assignment.has_goal()
+            events = ReplanEvents(
+                step=step,
+                goal_reached=goal_reached.copy(),
+                goal_not_frontier=has_goal & ~_frontier_goals(occ, assignment),
+                goals_left=int(has_goal.sum()),
+            )
+            due = last_plan_step is None or step - last_plan_step >= plan_every
+            idle = bool(cfg.episode.replan_when_idle) and bool((goal_reached | ~has_goal).any())
+            if due or (last_plan_step != step and (idle or planner.needs_replan(events))):
+                t0 = time.perf_counter()
+                frontiers, oracle = _reachable_frontiers(occ, robot_cells, cfg, geodesic_settings)
+                if frontiers.empty:
+                    done_reason = "complete"
+                    break
+                ctx = PlanningContext(
+                    step=step, map=occ, frontiers=frontiers, robot_cells=robot_cells, robot_poses=obs.poses,
+                    geodesic=oracle, previous=assignment, goal_reached=goal_reached.copy(), rng=planner_rng,
+                )
+                assignment = planner.plan(ctx)
+                plan_ms.append((time.perf_counter() - t0) * 1000.0)
+                goal_reached[:] = False
+                last_plan_step = step
+                if observer is not None and hasattr(observer, "on_plan"):
+                    observer.on_plan(step, frontiers, assignment)
+
+            if step >= max_steps:
+                done_reason = "max_steps"
+                break
+
+            waypoints = np.full((n, 2), np.nan)
+            for i in range(n):
+                if not assignment.has_goal()[i] or goal_reached[i]:
+                    continue
+                goal = assignment.goals[i]
+                goal_xy = geometry.cell_to_world(goal)
+                if np.hypot(*(goal_xy - obs.poses[i, :2])) < goal_reached_m:
+                    goal_reached[i] = True
+                    continue
+                waypoint, status = local.next_waypoint(occ, i, robot_cells[i], goal)
+                if status != "ok":
+                    goal_reached[i] = True  # reached, or unreachable on the fine map: ask for a new goal
+                    continue
+                waypoints[i] = geometry.cell_to_world(waypoint)
+            actions = controller.act(obs.poses, waypoints, obs.bumped)
+
+            previous_poses = obs.poses
+            obs = sim.step(actions)
+            occ = mapper.update(obs)
+            step += 1
+
+            moved = np.hypot(*(obs.poses[:, :2] - previous_poses[:, :2]).T)
+            turned = np.abs(np.angle(np.exp(1j * (obs.poses[:, 2] - previous_poses[:, 2]))))
+            path_length += float(moved.sum())
+            collisions += int(obs.bumped.sum())
+            still_steps = still_steps + 1 if (moved.max() < 1e-4 and turned.max() < 1e-4) else 0
+            coverage = float((occ.open & truth).sum()) / truth_cells
+            coverage_curve.append(coverage)
+            for t in thresholds:
+                if first_reach[t] < 0 and coverage >= t:
+                    first_reach[t] = step
+            if observer is not None and hasattr(observer, "on_step"):
+                observer.on_step(step, obs, occ, waypoints, {"coverage": coverage, "collisions": collisions})
+            if still_steps >= int(cfg.episode.stuck_steps) and np.all(actions != Action.STAY):
+                done_reason = "stuck"
+                break
+    finally:
+        sim.close()
+
+    per_robot = mapper.explored_area_by_robot()
+    union = float(occ.explored.sum())
+    result = EpisodeResult(
+        scene=scene.name,
+        area_m2=round(truth_cells * cell_area, 2),
+        size_bin=size_bin_of(scene, truth_cells * cell_area),
+        planner=str(cfg.planner.name),
+        robots=n,
+        seed=int(seed),
+        sim=str(cfg.sim.name),
+        steps=step,
+        coverage=round(coverage_curve[-1] if coverage_curve else float((occ.open & truth).sum()) / truth_cells, 5),
+        done_reason=done_reason,
+        plan_ms_mean=round(float(np.mean(plan_ms)) if plan_ms else 0.0, 3),
+        plan_ms_p95=round(float(np.percentile(plan_ms, 95)) if plan_ms else 0.0, 3),
+        path_length_m=round(path_length, 3),
+        collisions=collisions,
+        wall_s=round(time.perf_counter() - wall_start, 3),
+        steps_to_90=first_reach.get(0.9, -1),
+        steps_to_95=first_reach.get(0.95, -1),
+        overlap_ratio=round(float(per_robot.sum()) / union - 1.0 if union > 0 else 0.0, 4),
+        explored_m2=round(float(occ.open.sum()) * cell_area, 2),
+        plans=len(plan_ms),
+        coverage_curve=coverage_curve,
+    )
+    if observer is not None and hasattr(observer, "on_end"):
+        observer.on_end(result, occ, frontiers)
+    return result
+
+
+def _frontier_goals(occ: OccupancyMap, assignment: Assignment) -> np.ndarray:
+    has_goal = assignment.has_goal()
+    out = np.zeros(len(has_goal), dtype=bool)
+    if has_goal.any():
+        out[has_goal] = is_frontier(occ, assignment.goals[has_goal])
+    return out
+
+
+def _reachable_frontiers(
+    occ: OccupancyMap, robot_cells: np.ndarray, cfg: DictConfig, settings: GeodesicSettings
+) -> tuple[FrontierSet, GeodesicOracle]:
+    """Frontiers that at least one robot can reach; none left means the map is complete."""
+    frontiers = extract_frontiers(occ, cfg.frontiers)
+    oracle = GeodesicOracle(occ, settings)
+    if frontiers.empty:
+        return frontiers, oracle
+    node_d = oracle.matrix(robot_cells, frontiers.nodes)
+    cell_d = np.min([oracle.distances(c, frontiers.cells) for c in robot_cells], axis=0)
+    keep_nodes = np.isfinite(node_d).any(axis=0)
+    keep_cells = np.isfinite(cell_d)
+    reachable = FrontierSet(frontiers.cells[keep_cells], frontiers.nodes[keep_nodes], frontiers.node_sizes[keep_nodes])
+    return reachable, oracle

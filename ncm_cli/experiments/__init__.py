@@ -1,0 +1,1 @@
+"""Experiments around the episode loop: eval, bench (and later train/ablate/generalize)."""

@@ -1,0 +1,192 @@
+"""``ncm eval``: every (scene, seed, planner) of a sweep, in parallel workers, resumable."""
+
+from __future__ import annotations
+
+import multiprocessing
+from collections import defaultdict
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from pathlib import Path
+
+import numpy as np
+from omegaconf import DictConfig, OmegaConf
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+from rich.table import Table
+
+from ncm_cli.config import to_yaml
+from ncm_cli.errors import NcmError
+from ncm_cli.experiments import runio
+
+EPISODE_COLUMNS = [
+    "scene", "area_m2", "size_bin", "planner", "robots", "seed", "sim", "steps", "coverage", "done_reason",
+    "plan_ms_mean", "plan_ms_p95", "path_length_m", "collisions", "wall_s",
+    "steps_to_90", "steps_to_95", "overlap_ratio", "explored_m2", "plans", "scene_spec",
+]
+BIN_ORDER = ["small", "middle", "large", "mp3d-small", "mp3d-middle", "mp3d-large"]
+
+
+def job_key(row: dict) -> tuple[str, str, int]:
+    return str(row["scene_spec"]), str(row["planner"]), int(row["seed"])
+
+
+def _episode_job(cfg_container: dict, scene_spec: str, seed: int) -> dict:
+    from ncm_cli.episode import run_episode
+
+    cfg = OmegaConf.create(cfg_container)
+    row = run_episode(cfg, scene_spec, seed).row()
+    row["scene_spec"] = scene_spec
+    return row
+
+
+def run_eval(configs: list[DictConfig], overrides: list[str], run_dir: Path | None, resuming: bool) -> Path:
+    """Run the sweep of ``configs`` (one per planner) and write the run directory."""
+    from ncm_cli.scene import load_scene, resolve_scene_set
+
+    console = Console(stderr=True)
+    base = configs[0]
+    run_dir = Path(run_dir) if run_dir is not None else (
+        Path(base.out) if base.out else runio.default_run_dir("eval")
+    )
+    scene_specs = resolve_scene_set(str(base.scenes if base.scenes else base.scene))
+    for spec in scene_specs:  # fail fast, before any worker starts, on a scene that cannot load
+        load_scene(spec, base)
+    seeds = [int(base.seed) + k for k in range(int(base.episodes))]
+
+    rows: list[dict] = []
+    episodes_csv = run_dir / "episodes.csv"
+    if resuming and episodes_csv.is_file():
+        rows = runio.read_csv(episodes_csv)
+    done = {job_key(r) for r in rows}
+    jobs = [
+        (cfg, spec, seed)
+        for cfg in configs
+        for spec in scene_specs
+        for seed in seeds
+        if (spec, str(cfg.planner.name), seed) not in done
+    ]
+    if not resuming:
+        runio.save_run_spec(run_dir, "eval", overrides, {"planners": [str(c.planner.name) for c in configs]})
+        runio.atomic_write_text(run_dir / "config.yaml", "\n---\n".join(to_yaml(c) for c in configs))
+    total = len(jobs) + len(done)
+    console.print(
+        f"[bold]ncm eval[/]: {len(scene_specs)} scene(s) x {len(seeds)} seed(s) x {len(configs)} planner(s) "
+        f"= {total} episodes ({len(done)} already done) -> {run_dir}"
+    )
+
+    def record(row: dict) -> None:
+        rows.append(row)
+        runio.write_csv(episodes_csv, rows, EPISODE_COLUMNS)
+
+    try:
+        with _progress(console) as progress:
+            task = progress.add_task("episodes", total=total, completed=len(done))
+            workers = min(int(base.jobs), max(1, len(jobs)))
+            if workers <= 1:
+                for cfg, spec, seed in jobs:
+                    progress.update(task, description=f"{cfg.planner.name} {Path(spec).name} s{seed}")
+                    record(_episode_job(OmegaConf.to_container(cfg, resolve=True), spec, seed))
+                    progress.advance(task)
+            else:
+                context = multiprocessing.get_context("spawn")
+                with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+                    pending = {
+                        pool.submit(_episode_job, OmegaConf.to_container(cfg, resolve=True), spec, seed)
+                        for cfg, spec, seed in jobs
+                    }
+                    while pending:
+                        finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+                        for future in finished:
+                            record(future.result())
+                            progress.advance(task)
+    except KeyboardInterrupt:
+        console.print(f"interrupted: {len(rows)} episode(s) kept; resume with `ncm eval resume={run_dir}`")
+        raise
+
+    summary = summarise(rows)
+    runio.write_json(run_dir / "summary.json", summary)
+    runio.atomic_write_text(run_dir / "summary.md", summary_markdown(summary))
+    Console().print(summary_table(summary))
+    console.print(f"wrote {episodes_csv}, {run_dir / 'summary.md'}, {run_dir / 'summary.json'}")
+    return run_dir
+
+
+def _progress(console: Console) -> Progress:
+    return Progress(
+        TextColumn("[progress.description]{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        TextColumn("eta"),
+        TimeRemainingColumn(),
+        console=console,
+    )
+
+
+def summarise(rows: list[dict]) -> dict:
+    """One row per (size bin, planner): mean coverage %, mean steps and the % change in steps
+    against the best other planner of the run in that bin (the layout of the paper's tables)."""
+    groups: dict[tuple[str, str], list[dict]] = defaultdict(list)
+    for row in rows:
+        groups[(str(row["size_bin"]), str(row["planner"]))].append(row)
+    means = {
+        key: {
+            "episodes": len(items),
+            "coverage_pct": float(np.mean([float(r["coverage"]) for r in items]) * 100.0),
+            "steps": float(np.mean([float(r["steps"]) for r in items])),
+            "complete": int(sum(r["done_reason"] == "complete" for r in items)),
+            "plan_ms": float(np.mean([float(r["plan_ms_mean"]) for r in items])),
+        }
+        for key, items in groups.items()
+    }
+    table = []
+    bins = sorted({b for b, _ in means}, key=lambda b: (BIN_ORDER.index(b) if b in BIN_ORDER else 99, b))
+    for size_bin in bins:
+        planners = sorted(p for b, p in means if b == size_bin)
+        for planner in planners:
+            entry = means[(size_bin, planner)]
+            others = [means[(size_bin, p)]["steps"] for p in planners if p != planner]
+            best_other = min(others) if others else None
+            change = (entry["steps"] - best_other) / best_other * 100.0 if best_other else None
+            table.append({"size_bin": size_bin, "planner": planner, **entry, "steps_change_pct_vs_best_other": change})
+    return {"rows": table, "episodes": len(rows)}
+
+
+def summary_markdown(summary: dict) -> str:
+    lines = [
+        "| size bin | planner | episodes | complete | coverage % | steps | change vs best other | plan ms |",
+        "|---|---|---:|---:|---:|---:|---:|---:|",
+    ]
+    for r in summary["rows"]:
+        change = "" if r["steps_change_pct_vs_best_other"] is None else f"{r['steps_change_pct_vs_best_other']:+.1f}%"
+        lines.append(
+            f"| {r['size_bin']} | {r['planner']} | {r['episodes']} | {r['complete']} | {r['coverage_pct']:.1f} "
+            f"| {r['steps']:.1f} | {change} | {r['plan_ms']:.1f} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def summary_table(summary: dict) -> Table:
+    table = Table(title="ncm eval: mean over episodes")
+    for column in ("size bin", "planner", "episodes", "complete", "coverage %", "steps", "vs best other", "plan ms"):
+        table.add_column(column, justify="left" if column in ("size bin", "planner") else "right")
+    for r in summary["rows"]:
+        change = "" if r["steps_change_pct_vs_best_other"] is None else f"{r['steps_change_pct_vs_best_other']:+.1f}%"
+        table.add_row(
+            r["size_bin"], r["planner"], str(r["episodes"]), str(r["complete"]), f"{r['coverage_pct']:.1f}",
+            f"{r['steps']:.1f}", change, f"{r['plan_ms']:.1f}",
+        )
+    return table
+
+
+def split_sweep(overrides: list[str], key: str) -> tuple[list[str], list[str]]:
+    """Pull ``key=a,b,c`` out of the overrides: eval runs one config per value (not a Hydra multirun)."""
+    values: list[str] = []
+    rest: list[str] = []
+    for item in overrides:
+        if item.startswith(f"{key}="):
+            values = [v.strip() for v in item.split("=", 1)[1].split(",") if v.strip()]
+            if not values:
+                raise NcmError(f"{key}= needs at least one value")
+        else:
+            rest.append(item)
+    return values, rest

@@ -1,0 +1,75 @@
+"""Run directories: atomic writes, episode tables, and the saved overrides that make a run
+resumable."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import tempfile
+from datetime import datetime
+from pathlib import Path
+
+import yaml
+
+from ncm_cli.errors import NcmError
+
+RUN_FILE = "run.yaml"  # the overrides a run was composed from; its presence marks a run dir
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    """Write via a temporary file in the same folder and rename: readers never see half a file."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="") as handle:
+            handle.write(text)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def write_csv(path: Path, rows: list[dict], columns: list[str]) -> None:
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=columns, extrasaction="ignore")
+    writer.writeheader()
+    writer.writerows(rows)
+    atomic_write_text(path, buffer.getvalue())
+
+
+def read_csv(path: Path) -> list[dict]:
+    with open(path, newline="", encoding="utf-8") as handle:
+        return list(csv.DictReader(handle))
+
+
+def write_json(path: Path, payload) -> None:
+    atomic_write_text(path, json.dumps(payload, indent=2) + "\n")
+
+
+def default_run_dir(command: str) -> Path:
+    return Path("runs") / command / datetime.now().strftime("%Y%m%d-%H%M%S")
+
+
+def save_run_spec(run_dir: Path, command: str, overrides: list[str], extra: dict | None = None) -> None:
+    spec = {"command": command, "overrides": list(overrides), **(extra or {})}
+    atomic_write_text(Path(run_dir) / RUN_FILE, yaml.safe_dump(spec, sort_keys=False))
+
+
+def load_run_spec(run_dir: str | Path, command: str) -> dict:
+    run_dir = Path(run_dir)
+    spec_path = run_dir / RUN_FILE
+    if not spec_path.is_file():
+        raise NcmError(f"resume: {run_dir} is not an ncm {command} run (no {RUN_FILE})")
+    try:
+        spec = yaml.safe_load(spec_path.read_text(encoding="utf-8"))
+    except yaml.YAMLError as exc:
+        raise NcmError(f"resume: {spec_path} is corrupt ({exc.__class__.__name__})") from None
+    if not isinstance(spec, dict) or spec.get("command") != command or not isinstance(spec.get("overrides"), list):
+        raise NcmError(f"resume: {run_dir} is not an ncm {command} run")
+    return spec

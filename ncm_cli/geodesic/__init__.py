@@ -1,0 +1,148 @@
+"""Geodesic distances on the fused map with the Fast Marching Method (scikit-fmm).
+
+FMM fields dominate planning time, so the oracle
+- inflates obstacles once per map snapshot (unknown space counts as traversable, as in the
+  paper: robots plan optimistically through what they have not seen yet),
+- crops the grid to the explored bounding box plus a margin (frontiers and robots lie inside it),
+- optionally coarsens it (`geodesic.downsample`): global planners need distances between
+  40 cm frontier nodes, not centimetre accuracy, and FMM cost grows with the cell count,
+- caches one field per source cell for the life of the snapshot.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import skfmm
+from scipy import ndimage
+
+from ncm_cli.types import OccupancyMap
+
+
+def disk(radius_cells: int) -> np.ndarray:
+    r = int(radius_cells)
+    yy, xx = np.mgrid[-r : r + 1, -r : r + 1]
+    return (yy**2 + xx**2) <= r * r + 1e-9
+
+
+def fmm_distance(traversable: np.ndarray, sources: np.ndarray, dx: float = 1.0) -> np.ndarray:
+    """Distance from the ``sources`` mask through ``traversable`` cells; ``inf`` where unreachable.
+
+    Sources are always treated as traversable: a robot may stand inside the inflated margin
+    of an obstacle and still needs a field.
+    """
+    if not sources.any():
+        return np.full(traversable.shape, np.inf)
+    free = traversable | sources
+    phi = np.ones(traversable.shape, dtype=np.float64)
+    phi[sources] = 0.0
+    masked = np.ma.MaskedArray(phi, mask=~free)
+    try:
+        dist = skfmm.distance(masked, dx=dx)
+    except ValueError:  # no zero contour reachable inside the mask
+        return np.full(traversable.shape, np.inf)
+    out = np.asarray(np.ma.filled(dist, np.inf), dtype=np.float64)
+    out[~free] = np.inf
+    out[sources] = 0.0
+    return out
+
+
+@dataclass(frozen=True)
+class GeodesicSettings:
+    inflate_m: float  # obstacles grown by this much: the robot body must fit
+    margin_m: float  # crop margin around the explored area
+    downsample: int  # coarse cells per side; 1 = map resolution
+
+    @staticmethod
+    def from_cfg(cfg) -> "GeodesicSettings":
+        return GeodesicSettings(float(cfg.inflate_m), float(cfg.margin_m), int(cfg.downsample))
+
+
+class GeodesicOracle:
+    """Distances in metres between map cells on one map snapshot."""
+
+    def __init__(self, occupancy_map: OccupancyMap, settings: GeodesicSettings):
+        geometry = occupancy_map.geometry
+        self.geometry = geometry
+        self.settings = settings
+        res = geometry.resolution
+        f = max(1, settings.downsample)
+        self._factor = f
+
+        explored = occupancy_map.explored
+        rows = np.flatnonzero(explored.any(axis=1))
+        cols = np.flatnonzero(explored.any(axis=0))
+        margin = int(np.ceil(settings.margin_m / res)) + f
+        h, w = explored.shape
+        if len(rows) == 0:
+            r0, r1, c0, c1 = 0, h, 0, w
+        else:
+            r0, r1 = max(0, rows[0] - margin), min(h, rows[-1] + 1 + margin)
+            c0, c1 = max(0, cols[0] - margin), min(w, cols[-1] + 1 + margin)
+        # Align the crop to the coarse grid so that fine -> coarse is a plain integer division.
+        r0, c0 = (r0 // f) * f, (c0 // f) * f
+        r1 = min(h, r0 + int(np.ceil((r1 - r0) / f)) * f)
+        c1 = min(w, c0 + int(np.ceil((c1 - c0) / f)) * f)
+        self._offset = np.array([r0, c0])
+        self._crop_shape = (r1 - r0, c1 - c0)
+
+        occupied = occupancy_map.occupied[r0:r1, c0:c1]
+        inflate = int(round(settings.inflate_m / res))
+        blocked = ndimage.binary_dilation(occupied, structure=disk(inflate)) if inflate > 0 else occupied
+        traversable = ~blocked
+        if f > 1:
+            # A coarse cell is passable if any of its fine cells is: keeps doorways open; the
+            # local planner works on the full-resolution map and deals with the exact geometry.
+            hh, ww = traversable.shape
+            pad = np.zeros((int(np.ceil(hh / f)) * f, int(np.ceil(ww / f)) * f), dtype=bool)
+            pad[:hh, :ww] = traversable
+            traversable = pad.reshape(pad.shape[0] // f, f, pad.shape[1] // f, f).any(axis=(1, 3))
+        self.traversable = traversable
+        self._dx = res * f
+        self._fields: dict[tuple[int, int], np.ndarray] = {}
+        self.fields_computed = 0
+
+    def _coarse(self, cells: np.ndarray) -> np.ndarray:
+        coarse = (np.asarray(cells, dtype=np.int64).reshape(-1, 2) - self._offset) // self._factor
+        return coarse
+
+    def _inside(self, coarse: np.ndarray) -> np.ndarray:
+        h, w = self.traversable.shape
+        return (coarse[:, 0] >= 0) & (coarse[:, 0] < h) & (coarse[:, 1] >= 0) & (coarse[:, 1] < w)
+
+    def field_from(self, cell) -> np.ndarray:
+        """The (coarse, cropped) distance field in metres from one map cell."""
+        coarse = self._coarse(cell)
+        if not self._inside(coarse)[0]:
+            return np.full(self.traversable.shape, np.inf)
+        key = (int(coarse[0, 0]), int(coarse[0, 1]))
+        field = self._fields.get(key)
+        if field is None:
+            sources = np.zeros(self.traversable.shape, dtype=bool)
+            sources[key] = True
+            field = fmm_distance(self.traversable, sources, dx=self._dx)
+            self._fields[key] = field
+            self.fields_computed += 1
+        return field
+
+    def lookup(self, field: np.ndarray, cells: np.ndarray) -> np.ndarray:
+        """Read a field returned by ``field_from`` at map cells (``inf`` outside the crop)."""
+        coarse = self._coarse(cells)
+        out = np.full(len(coarse), np.inf)
+        ok = self._inside(coarse)
+        out[ok] = field[coarse[ok, 0], coarse[ok, 1]]
+        return out
+
+    def distances(self, source_cell, target_cells: np.ndarray) -> np.ndarray:
+        """Geodesic metres from one cell to each target cell; ``inf`` if unreachable."""
+        return self.lookup(self.field_from(source_cell), target_cells)
+
+    def matrix(self, sources: np.ndarray, targets: np.ndarray) -> np.ndarray:
+        """(len(sources), len(targets)) geodesic metres."""
+        sources = np.asarray(sources).reshape(-1, 2)
+        targets = np.asarray(targets).reshape(-1, 2)
+        out = np.empty((len(sources), len(targets)))
+        for i, s in enumerate(sources):
+            out[i] = self.distances(s, targets)
+        return out

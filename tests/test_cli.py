@@ -1,0 +1,88 @@
+"""The CLI shell: config composition, overrides, one-line errors with exit code 2."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+import yaml
+
+from ncm_cli.config import compose, config_dir, group_choices
+from ncm_cli.errors import NcmError
+
+
+def ncm(*args: str, cwd=None) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "ncm_cli.cli", *args], capture_output=True, text=True, timeout=120, cwd=cwd
+    )
+
+
+def assert_one_line_error(proc: subprocess.CompletedProcess, *needles: str) -> None:
+    assert proc.returncode == 2, proc.stderr
+    lines = [line for line in proc.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1, proc.stderr
+    assert "Traceback" not in proc.stderr
+    for needle in needles:
+        assert needle in lines[0], lines[0]
+
+
+def test_config_tree_is_found_and_has_the_groups():
+    assert (config_dir() / "config.yaml").is_file()
+    assert group_choices("sim") == ["grid", "pybullet"]
+    assert {"greedy", "voronoi", "mtsp", "coscan"} <= set(group_choices("planner"))
+
+
+def test_overrides_reach_the_composed_config():
+    cfg = compose(["robots=9", "sim=grid", "seed=3", "planner=mtsp", "planner.obstacle_resistance=false"])
+    assert cfg.robots == 9 and cfg.seed == 3
+    assert cfg.sim.name == "grid" and cfg.planner.name == "mtsp"
+    assert cfg.planner.obstacle_resistance is False
+
+
+def test_bad_group_choice_names_the_valid_ones():
+    with pytest.raises(NcmError, match=r"unknown sim 'foo'; valid choices: grid, pybullet"):
+        compose(["sim=foo"])
+
+
+def test_unknown_key_is_named():
+    with pytest.raises(NcmError, match="unknown config key 'nosuchkey'"):
+        compose(["nosuchkey=1"])
+
+
+def test_cfg_prints_the_composed_config_in_any_working_directory(tmp_path):
+    proc = ncm("eval", "--robots", "9", "sim=grid", "seed=3", "--cfg", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    cfg = yaml.safe_load(proc.stdout)
+    assert cfg["robots"] == 9 and cfg["seed"] == 3 and cfg["sim"]["name"] == "grid"
+
+
+def test_planner_comma_list_composes_one_config_per_planner():
+    proc = ncm("eval", "planner=greedy,coscan", "--cfg")
+    assert proc.returncode == 0, proc.stderr
+    docs = [d for d in yaml.safe_load_all(proc.stdout)]
+    assert [d["planner"]["name"] for d in docs] == ["greedy", "coscan"]
+
+
+@pytest.mark.parametrize(
+    "args,needle",
+    [
+        (("eval", "sim=foo"), "valid choices: grid, pybullet"),
+        (("eval", "nosuchkey=1"), "nosuchkey"),
+        (("eval", "--robots", "0"), "robots must be an integer >= 1"),
+        (("eval", "planner=nope"), "unknown planner 'nope'"),
+        (("eval", "--bogus"), "--bogus"),
+        (("eval", "resume=/nonexistent/run"), "is not an ncm eval run"),
+    ],
+)
+def test_bad_input_is_one_line_and_exit_2(args, needle):
+    assert_one_line_error(ncm(*args), needle)
+
+
+@pytest.mark.parametrize("command", [("train",), ("ablate",), ("generalize",), ("replay", "x.mcap")])
+def test_commands_of_later_issues_say_so(command):
+    assert_one_line_error(ncm(*command), "not yet available")
+
+
+def test_not_yet_available_still_validates_overrides():
+    assert_one_line_error(ncm("train", "sim=foo"), "unknown sim 'foo'")
