@@ -3,3 +3,15 @@ defaults:
   - _self_
 
 name: mtsp
+max_nodes: 20             # frontier nodes in the TSP graph (one FMM field each); more are pooled
+graph_downsample: 3       # map cells per side of the grid for node-to-node costs (0: the geodesic
+                          # grid); see coscan.yaml's cluster_downsample. Robot-to-node costs and
+                          # reachability always use the geodesic grid.
+objective: minmax         # minmax: total + span_cost_coefficient * longest tour; sum: total only
+span_cost_coefficient: 100
+solution_limit: 50        # improving solutions the search may take (0: none); deterministic
+time_limit_ms: 50         # OR-Tools safety limit per plan; hitting it makes plans timing-dependent
+first_solution: LOCAL_CHEAPEST_INSERTION  # OR-Tools FirstSolutionStrategy (deterministic)
+metaheuristic: GREEDY_DESCENT       # stops at a local optimum (deterministic);
+                                    # GUIDED_LOCAL_SEARCH improves tours but runs to the limits
+replan_on_events: false   # true: replan early on the CoScan events (goal reached / gone, one goal left)
