@@ -27,9 +27,21 @@ scene_loading:
   mesh_slice_low: 0.1       # metres above the floor: a mesh is cut between these heights
   mesh_slice_high: 0.45     # for the ground truth (default: robot height)
   mesh_resolution: 0.05     # metres per cell when slicing a mesh
+  mesh_up_axis: z           # z | y: y-up meshes (glTF/GLB convention, pybullet's samurai_monastry.obj) are turned z-up
+  mesh_floor_z: null        # floor height (after the up-axis turn); null: detect it (see ncm_cli/scene/mesh.py)
+  mesh_floor_search_m: 0.3  # a floor is looked for this far above the mesh's lowest point ...
+  mesh_floor_min_area_m2: 1.0    # ... as an up-facing horizontal surface at least this large
+  mesh_floor_max_tilt_deg: 20.0  # faces tilted more than this from horizontal are not floor
+  mesh_start_xy: null       # [x, y] inside the part of the mesh to explore; null: its largest free region
+  mesh_pad_m: 0.5           # OUTSIDE margin kept around the explored region of a mesh
+  mesh_cache_dir: null      # z-up, floor-at-0 OBJ copies for the simulator; null: ~/.cache/ncm/meshes
   unknown_is_solid: true    # map_server "unknown" pixels block the robots
+  ros_occupied_thresh: 0.65 # map_server defaults, used when a map YAML leaves them out
+  ros_free_thresh: 0.196
   start_separation_m: 3.0   # pairwise geodesic distance between start poses is below this
   start_clearance_m: 0.25   # free radius a start cell needs around the robot centre
+  start_margin_m: 0.1       # gap between robot bodies at the start (centres >= 2 * radius + this)
+  start_attempts: 12        # start clusters tried before giving up on placing all robots
 
 procedural:
   furniture: true
@@ -37,6 +49,32 @@ procedural:
   wall_thickness_m: 0.15
   door_width_m: 0.9
   furniture_height_m: 0.75
+  # FREE area (m2) each size bin generates into. The paper's bins are Gibson small < 35, middle 35-70,
+  # large > 70 and Matterport3D small < 100, middle 100-300, large > 300; the open ends are bounded here.
+  bins:
+    small: {family: gibson, min_m2: 15, max_m2: 35}
+    middle: {family: gibson, min_m2: 35, max_m2: 70}
+    large: {family: gibson, min_m2: 70, max_m2: 150}
+    mp3d-small: {family: mp3d, min_m2: 40, max_m2: 100}
+    mp3d-middle: {family: mp3d, min_m2: 100, max_m2: 300}
+    mp3d-large: {family: mp3d, min_m2: 300, max_m2: 600}
+  outside_margin_m: 0.5     # OUTSIDE band around the building's exterior wall
+  aspect_max: 2.2           # longest / shortest side of the building footprint
+  room_min_m: 2.4           # shortest room side
+  room_max_m: 6.5           # rooms longer than this (times a random 0.7-1) are split
+  room_max_area_m2: 30.0    # ... and so are larger ones (capped at footprint / 2.5 for small homes)
+  corridor_width_m: [1.2, 1.8]
+  corridor_min_region_m2: 60.0  # a region this large gets a corridor along its long axis
+  corridor_depth_m: 9.0     # rooms deeper than this behind a corridor get a branch corridor
+  door_margin_m: 0.1        # door frame to the nearest wall corner
+  extra_door_prob: 0.15     # chance of a second door between neighbouring rooms (loops)
+  cutout_prob: 0.5          # chance of an L-shaped footprint (a corner room left out)
+  furniture_max_per_room: 3
+  furniture_depth_m: [0.4, 0.8]   # wall furniture (desks, shelves, beds) sticks out this far
+  furniture_length_m: [0.8, 2.0]
+  furniture_door_clear_m: 1.0     # no furniture this close to a doorway
+  furniture_gap_m: 0.5            # between two pieces of furniture
+  furniture_clearance_m: 0.25     # a room must stay connected for a body of this radius
 
 bench:
   steps: 300              # steps per scene and backend (bench sim) / per episode run (bench episode)

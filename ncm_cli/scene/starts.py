@@ -1,0 +1,161 @@
+"""Start poses (the paper's spatially-close initialisation) and the ground-truth open area.
+
+Start poses: a random anchor cell in the largest free region, then robots one at a time, each
+on a cell with ``start_clearance_m`` of free space around its centre, at least
+``2 * robot radius + start_margin_m`` from every robot already placed, and at geodesic distance
+below ``start_separation_m`` from all of them. Geodesic distances are fast-marching (scikit-fmm)
+distances over the cells a robot centre can occupy (free space eroded by the robot radius), so
+they are paths the robots can actually drive. Everything is computed in a window around the
+anchor: a path shorter than the separation between two points within the separation of the
+anchor never leaves a disc of twice the separation around it, so the window changes nothing.
+
+When a greedy random placement runs out of room, the next attempts pack robots compactly
+(each new robot as close as possible to those placed) before giving up with an NcmError.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import skfmm
+from scipy import ndimage
+
+from ncm_cli.errors import NcmError
+from ncm_cli.scene._common import EIGHT, disk, main_component, section
+from ncm_cli.types import RobotSpec, Scene
+
+# Random anchor draws checked for clearance before falling back to an exhaustive search.
+_ANCHOR_DRAWS = 256
+
+
+def sample_start_poses(scene: Scene, n_robots: int, rng: np.random.Generator, cfg) -> np.ndarray:
+    """(N, 3) poses x, y, theta: pairwise geodesic distance < ``start_separation_m``, each with
+    ``start_clearance_m`` of free space, bodies apart, headings uniform; random per ``rng``."""
+    sl = section(cfg, "scene_loading")
+    robot = section(cfg, "robot") if cfg is not None and "robot" in cfg else None
+    radius = float(robot.radius) if robot is not None else RobotSpec().radius
+    sep = float(sl.start_separation_m)
+    clearance = max(float(sl.start_clearance_m), radius)
+    min_gap = 2.0 * radius + float(sl.start_margin_m)
+    attempts = max(1, int(sl.start_attempts))
+    n = int(n_robots)
+    if n < 1:
+        raise NcmError(f"need at least one robot, got {n_robots}")
+
+    res = scene.geometry.resolution
+    region = main_component(scene.free)
+    if not region.any():
+        raise NcmError(f"scene {scene.name} has no free space to start in")
+    best = 0
+    for attempt in range(attempts):
+        anchor = _draw_anchor(scene.free, region, clearance, res, rng, scene.name)
+        poses = _place(scene, anchor, n, sep, clearance, radius, min_gap, rng, compact=attempt % 2 == 1)
+        if len(poses) == n:
+            out = np.zeros((n, 3), dtype=np.float64)
+            out[:, :2] = scene.geometry.cell_to_world(np.asarray(poses))
+            out[:, 2] = rng.uniform(-np.pi, np.pi, size=n)
+            return out
+        best = max(best, len(poses))
+    raise NcmError(
+        f"cannot place {n} robots in scene {scene.name}: at most {best} fit with pairwise geodesic distance "
+        f"< {sep:g} m, {clearance:g} m clearance and {min_gap:.2f} m between centres "
+        "(use fewer robots or raise scene_loading.start_separation_m)"
+    )
+
+
+def ground_truth_open(scene: Scene, start_poses: np.ndarray) -> np.ndarray:
+    """(H, W) bool: FREE cells 8-connected to a start cell, the area coverage is measured against."""
+    free = scene.free
+    labels, _ = ndimage.label(free, structure=EIGHT)
+    cells = scene.geometry.world_to_cell(np.asarray(start_poses, dtype=np.float64)[:, :2])
+    ok = scene.geometry.inside(cells)
+    ids = labels[cells[ok, 0], cells[ok, 1]]
+    ids = np.unique(ids[ids > 0])
+    if len(ids) == 0:
+        raise NcmError(f"no start pose of scene {scene.name} lies on free space")
+    return np.isin(labels, ids)
+
+
+def _draw_anchor(free, region, clearance, res, rng, name) -> tuple[int, int]:
+    k = int(np.ceil(clearance / res)) + 1
+    stencil = _clearance_stencil(clearance, res, k)
+    rows, cols = np.nonzero(region)
+    h, w = free.shape
+    for _ in range(_ANCHOR_DRAWS):
+        i = int(rng.integers(len(rows)))
+        r, c = int(rows[i]), int(cols[i])
+        if r - k < 0 or c - k < 0 or r + k >= h or c + k >= w:
+            continue
+        if free[r - k : r + k + 1, c - k : c + k + 1][stencil].all():
+            return r, c
+    # Few cells have the clearance (narrow scenes): find them all, then draw among them.
+    ok = region & (ndimage.distance_transform_edt(free) * res - res / 2 >= clearance)
+    rows, cols = np.nonzero(ok)
+    if len(rows) == 0:
+        raise NcmError(f"scene {name} has no free cell with {clearance:g} m clearance for a robot to start on")
+    i = int(rng.integers(len(rows)))
+    return int(rows[i]), int(cols[i])
+
+
+def _clearance_stencil(clearance, res, k) -> np.ndarray:
+    """Cells whose centres are within clearance + res/2 of the centre cell: the cells that must be
+    free for an obstacle edge to be at least ``clearance`` away (matching the EDT test)."""
+    d = disk(clearance / res + 0.5)
+    pad = k - (d.shape[0] // 2)
+    return np.pad(d, pad) if pad > 0 else d
+
+
+def _place(scene, anchor, n, sep, clearance, radius, min_gap, rng, compact) -> list[tuple[int, int]]:
+    res = scene.geometry.resolution
+    k = int(np.ceil((2 * sep + clearance) / res)) + 2
+    h, w = scene.free.shape
+    r0, c0 = max(0, anchor[0] - k), max(0, anchor[1] - k)
+    r1, c1 = min(h, anchor[0] + k + 1), min(w, anchor[1] + k + 1)
+    free = scene.free[r0:r1, c0:c1]
+    # EDT from cell centres; an obstacle's edge is half a cell closer than its centre.
+    room = ndimage.distance_transform_edt(free) * res - res / 2
+    drivable = room >= radius
+    start_ok = room >= clearance
+    a = (anchor[0] - r0, anchor[1] - c0)
+    near = _geodesic(drivable, a, res, sep) < sep
+    cand = start_ok & near
+    rr, cc = np.mgrid[0 : free.shape[0], 0 : free.shape[1]]
+    placed = [a]
+    worst = np.zeros(free.shape)  # max geodesic distance to the robots placed so far
+    while len(placed) < n:
+        d = _geodesic(drivable, placed[-1], res, sep)
+        worst = np.maximum(worst, d)
+        pr, pc = placed[-1]
+        cand &= (worst < sep) & (np.hypot(rr - pr, cc - pc) * res >= min_gap)
+        idx = np.flatnonzero(cand)
+        if len(idx) == 0:
+            break
+        if compact:
+            score = worst.ravel()[idx] + 1e-3 * rng.random(len(idx))
+            pick = int(idx[np.argmin(score)])
+        else:
+            pick = int(idx[rng.integers(len(idx))])
+        placed.append(divmod(pick, free.shape[1]))
+    return [(r + r0, c + c0) for r, c in placed]
+
+
+def _geodesic(drivable, cell, res, limit) -> np.ndarray:
+    """Fast-marching distance (m) from ``cell`` over ``drivable``; inf beyond ``limit`` or unreachable.
+
+    Marched only in the square of half-side ``limit`` around the cell, which holds every path
+    shorter than ``limit``."""
+    k = int(np.ceil(limit / res)) + 2
+    r0, c0 = max(0, cell[0] - k), max(0, cell[1] - k)
+    r1, c1 = min(drivable.shape[0], cell[0] + k + 1), min(drivable.shape[1], cell[1] + k + 1)
+    sub = drivable[r0:r1, c0:c1]
+    src = (cell[0] - r0, cell[1] - c0)
+    phi = np.ones(sub.shape)
+    phi[src] = -1.0
+    field = skfmm.distance(np.ma.MaskedArray(phi, ~sub), dx=res, narrow=limit + 2 * res)
+    # The zero level set sits half a cell from the source centre; add it back.
+    local = np.full(sub.shape, np.inf)
+    valid = ~np.ma.getmaskarray(field)
+    local[valid] = np.abs(np.ma.getdata(field)[valid]) + res / 2
+    local[src] = 0.0
+    out = np.full(drivable.shape, np.inf)
+    out[r0:r1, c0:c1] = local
+    return out
