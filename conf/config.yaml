@@ -8,6 +8,7 @@ defaults:
   - frontiers: default
   - controller: default
   - episode: default
+  - log: default
   - _self_
 
 # One scene (procedural:<bin>:<seed>, a ROS map YAML, or a mesh) ...

@@ -148,12 +148,18 @@ def generalize_command(
 
 @app.command("replay")
 def replay_command(
-    log: Path = typer.Argument(..., help="An episode log (.mcap)."),
+    log: Path = typer.Argument(..., help="An episode log (.mcap) written by ncm eval."),
+    video: Optional[Path] = typer.Option(None, "--video", help="Render the exploration to .mp4 or .gif."),
+    png: Optional[Path] = typer.Option(None, "--png", help="Render one frame (the final one by default)."),
+    step: Optional[int] = typer.Option(None, "--step", help="The step --png renders."),
     overrides: Optional[List[str]] = OVERRIDES,
 ) -> None:
-    """Summarise or render an episode log."""
-    _compose(overrides)
-    _not_yet("replay", "MCAP episode logs arrive with the episode-log issue")
+    """Summarise an episode log; render it as a video or a frame."""
+    from rich.console import Console
+
+    from ncm_cli.logs import replay_cli
+
+    replay_cli(log, video, png, step, Console(), cfg=_compose(overrides))
 
 
 @scenes_app.command("show")
@@ -189,9 +195,9 @@ def scenes_stats(
 
     cfg = _compose(overrides)
     table = Table(title="scenes")
-    columns = ["name", "free area m2", "size bin", "width x height m", "grid", "resolution m"]
+    columns = ["name", "free m2", "bin", "size m", "grid", "res m"]
     for column in columns:
-        table.add_column(column, justify="left" if column == "name" else "right")
+        table.add_column(column, justify="left" if column == "name" else "right", no_wrap=True)
     for spec in resolve_scene_set(scenes):
         s = scene_stats(load_scene(spec, cfg))
         table.add_row(
@@ -202,7 +208,7 @@ def scenes_stats(
             f"{s['grid_shape'][1]} x {s['grid_shape'][0]}",
             f"{s['resolution']:.3f}",
         )
-    Console().print(table)
+    Console(width=max(Console().width, 100)).print(table)
 
 
 BENCH_JSON = typer.Option(False, "--json", help="One JSON object on stdout instead of a table.")

@@ -79,10 +79,14 @@ def test_bad_input_is_one_line_and_exit_2(args, needle):
     assert_one_line_error(ncm(*args), needle)
 
 
-@pytest.mark.parametrize("command", [("train",), ("ablate",), ("generalize",), ("replay", "x.mcap")])
+@pytest.mark.parametrize("command", [("ablate",), ("generalize",)])
 def test_commands_of_later_issues_say_so(command):
     assert_one_line_error(ncm(*command), "not yet available")
 
 
 def test_not_yet_available_still_validates_overrides():
     assert_one_line_error(ncm("train", "sim=foo"), "unknown sim 'foo'")
+
+
+def test_replay_of_a_missing_log_is_one_line(tmp_path):
+    assert_one_line_error(ncm("replay", str(tmp_path / "nope.mcap")))

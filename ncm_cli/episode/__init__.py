@@ -22,7 +22,7 @@ from ncm_cli.local_planner import LocalPlanner
 from ncm_cli.mapping import Mapper
 from ncm_cli.planners import make_planner
 from ncm_cli.planners.base import PlanningContext, ReplanEvents
-from ncm_cli.scene import ground_truth_open, load_scene, sample_start_poses, size_bin_of
+from ncm_cli.scene import ground_truth_open, load_scene, sample_start_poses, scene_bin
 from ncm_cli.sim import make_simulator
 from ncm_cli.types import Action, Assignment, FrontierSet, GridGeometry, Observation, OccupancyMap, Scene
 
@@ -146,7 +146,9 @@ def run_episode(cfg: DictConfig, scene_spec: str, seed: int, observer: EpisodeOb
                 goals_left=int(has_goal.sum()),
             )
             due = last_plan_step is None or step - last_plan_step >= plan_every
-            idle = bool(cfg.episode.replan_when_idle) and bool((goal_reached | ~has_goal).any())
+            # A robot that reached (or gave up on) its goal since the last plan waits for one; a
+            # robot the planner left without a goal does not trigger a replan every step.
+            idle = bool(cfg.episode.replan_when_idle) and bool(goal_reached.any())
             if due or (last_plan_step != step and (idle or planner.needs_replan(events))):
                 t0 = time.perf_counter()
                 frontiers, oracle = _reachable_frontiers(occ, robot_cells, cfg, geodesic_settings)
@@ -182,6 +184,8 @@ def run_episode(cfg: DictConfig, scene_spec: str, seed: int, observer: EpisodeOb
                     goal_reached[i] = True  # reached, or unreachable on the fine map: ask for a new goal
                     continue
                 waypoints[i] = geometry.cell_to_world(waypoint)
+            if observer is not None and getattr(observer, "wants_paths", False):
+                observer.on_paths(step, [local.path(i, robot_cells[i]) for i in range(n)])
             actions = controller.act(obs.poses, waypoints, obs.bumped)
 
             previous_poses = obs.poses
@@ -212,7 +216,7 @@ def run_episode(cfg: DictConfig, scene_spec: str, seed: int, observer: EpisodeOb
     result = EpisodeResult(
         scene=scene.name,
         area_m2=round(truth_cells * cell_area, 2),
-        size_bin=size_bin_of(scene, truth_cells * cell_area),
+        size_bin=scene_bin(scene),
         planner=str(cfg.planner.name),
         robots=n,
         seed=int(seed),

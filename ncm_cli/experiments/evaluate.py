@@ -29,11 +29,17 @@ def job_key(row: dict) -> tuple[str, str, int]:
     return str(row["scene_spec"]), str(row["planner"]), int(row["seed"])
 
 
-def _episode_job(cfg_container: dict, scene_spec: str, seed: int) -> dict:
+def _episode_job(cfg_container: dict, scene_spec: str, seed: int, run_dir: str | None) -> dict:
     from ncm_cli.episode import run_episode
+    from ncm_cli.logs import episode_log_path, run_logged_episode
 
     cfg = OmegaConf.create(cfg_container)
-    row = run_episode(cfg, scene_spec, seed).row()
+    if run_dir is not None and cfg.log.mcap:
+        log_path = episode_log_path(Path(run_dir), scene_spec, str(cfg.planner.name), seed)
+        result = run_logged_episode(cfg, scene_spec, seed, log_path)
+    else:
+        result = run_episode(cfg, scene_spec, seed)
+    row = result.row()
     row["scene_spec"] = scene_spec
     return row
 
@@ -84,13 +90,13 @@ def run_eval(configs: list[DictConfig], overrides: list[str], run_dir: Path | No
             if workers <= 1:
                 for cfg, spec, seed in jobs:
                     progress.update(task, description=f"{cfg.planner.name} {Path(spec).name} s{seed}")
-                    record(_episode_job(OmegaConf.to_container(cfg, resolve=True), spec, seed))
+                    record(_episode_job(OmegaConf.to_container(cfg, resolve=True), spec, seed, str(run_dir)))
                     progress.advance(task)
             else:
                 context = multiprocessing.get_context("spawn")
                 with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
                     pending = {
-                        pool.submit(_episode_job, OmegaConf.to_container(cfg, resolve=True), spec, seed)
+                        pool.submit(_episode_job, OmegaConf.to_container(cfg, resolve=True), spec, seed, str(run_dir))
                         for cfg, spec, seed in jobs
                     }
                     while pending:
