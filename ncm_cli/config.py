@@ -37,7 +37,7 @@ def compose(overrides: list[str] | None = None, config_name: str = "config") -> 
     from hydra.errors import HydraException
     from omegaconf.errors import OmegaConfBaseException
 
-    overrides = list(overrides or [])
+    overrides = [_quote_comma_value(item) for item in (overrides or [])]
     GlobalHydra.instance().clear()
     try:
         with initialize_config_dir(config_dir=str(config_dir()), version_base=None):
@@ -49,6 +49,14 @@ def compose(overrides: list[str] | None = None, config_name: str = "config") -> 
     OmegaConf.set_readonly(cfg, False)
     OmegaConf.set_struct(cfg, True)
     return cfg
+
+
+def _quote_comma_value(item: str) -> str:
+    """``scenes=a.yaml,b.yaml`` means one string to ncm, not a Hydra multirun sweep."""
+    key, sep, value = item.partition("=")
+    if not sep or "," not in value or value[:1] in "[{'\"" or key.lstrip("+~") in _groups():
+        return item
+    return f"{key}='{value}'"
 
 
 def _one_line_hydra_error(message: str, overrides: list[str]) -> str:

@@ -5,3 +5,5 @@ stuck_steps: 150              # no robot moved for this many steps -> done_reaso
 replan_when_idle: true        # plan early when a robot reached its goal or has none
 goal_reached_m: 0.3           # a robot within this distance of its goal has reached it
 coverage_thresholds: [0.9, 0.95]   # record the steps at which coverage first reaches these
+look_at_goal_steps: 16        # a robot at a still-unseen goal turns to face it for up to this many steps
+unreachable_goal_memory_steps: 100   # goals the local planner cannot reach are skipped this long

@@ -7,7 +7,14 @@ resistance_eps: 0.001
 resistance_tau: 4.0
 resistance_lambda_o: 0.25
 local_inflate_extra_m: 0.05   # obstacles grow by robot radius + this (half a cell: the obstacle may fill its cell)
+local_inflate_tight_extra_m: -0.05  # fallback margin (radius + this) for goals behind a door too tight for the full one
 local_lookahead_m: 0.5        # the waypoint lies this far along the descent (or nearer, if a corner hides it)
 local_goal_radius_m: 0.25     # "reached" within this distance of the goal cell
 local_window_margin_m: 2.0    # the field covers robot + goal + this margin; doubles when the path is cut off
+local_replan_near_m: 0.2      # new obstacles within the inflated margin + this of the remaining path trigger a re-plan
 local_unreachable_retry_steps: 10   # an unreachable goal is re-planned this often (if the map changed)
+local_escape_weight: 3.0      # a robot inside an obstacle margin heads for the entry cell minimising value + this * distance
+local_avoid_robots: true      # other robots within range block the field like obstacles (the map holds no robot bodies)
+local_avoid_range_m: 1.5      # only robots this close matter (farther ones will have moved on)
+local_avoid_margin_m: 0.1     # another robot blocks a disk of its radius + this (then inflated like any obstacle)
+local_avoid_update_m: 0.1     # re-plan when a nearby robot moved this far since the field was built

@@ -15,3 +15,4 @@ tsp_time_limit_ms: 30
 tsp_first_solution: LOCAL_CHEAPEST_INSERTION
 tsp_metaheuristic: GREEDY_DESCENT
 replan_on_events: true    # the authors' triggers: a goal reached / no longer a frontier, one goal left
+warm_start: true          # seed k-means with the previous plan's centres

@@ -74,7 +74,8 @@ def map_geometry(scene: Scene, cell_m: float) -> GridGeometry:
 
 
 def resample_mask(mask: np.ndarray, src: GridGeometry, dst: GridGeometry) -> np.ndarray:
-    """A dst cell is set when at least half of the src cells inside it are set."""
+    """A dst cell is set when more than half of the src cells inside it are set (a cell that
+    is half wall is mapped occupied, so it must not count as open ground truth)."""
     rows, cols = np.nonzero(np.ones(src.shape, dtype=bool))
     centres = src.cell_to_world(np.stack([rows, cols], axis=1))
     target = dst.world_to_cell(centres)
@@ -82,7 +83,7 @@ def resample_mask(mask: np.ndarray, src: GridGeometry, dst: GridGeometry) -> np.
     flat = target[ok, 0] * dst.shape[1] + target[ok, 1]
     total = np.bincount(flat, minlength=dst.shape[0] * dst.shape[1])
     hits = np.bincount(flat, weights=mask.ravel()[ok].astype(np.float64), minlength=total.size)
-    return ((hits * 2 >= total) & (total > 0)).reshape(dst.shape)
+    return ((hits * 2 > total) & (total > 0)).reshape(dst.shape)
 
 
 def max_steps_for(cfg_episode: DictConfig, open_area_m2: float) -> int:
@@ -134,6 +135,9 @@ def run_episode(cfg: DictConfig, scene_spec: str, seed: int, observer: EpisodeOb
         goal_reached_m = float(cfg.episode.goal_reached_m)
         plan_every = int(cfg.planner.plan_every)
         last_plan_step = None
+        look_steps = np.zeros(n, dtype=np.int64)
+        look_limit = int(cfg.episode.look_at_goal_steps)
+        given_up = GivenUpGoals(int(cfg.episode.unreachable_goal_memory_steps))
 
         step = 0
         while True:
@@ -142,7 +146,7 @@ def run_episode(cfg: DictConfig, scene_spec: str, seed: int, observer: EpisodeOb
             events = ReplanEvents(
                 step=step,
                 goal_reached=goal_reached.copy(),
-                goal_not_frontier=has_goal & ~_frontier_goals(occ, assignment),
+                goal_not_frontier=has_goal & ~_frontier_goals(occ, assignment, cfg.frontiers),
                 goals_left=int(has_goal.sum()),
             )
             due = last_plan_step is None or step - last_plan_step >= plan_every
@@ -151,7 +155,7 @@ def run_episode(cfg: DictConfig, scene_spec: str, seed: int, observer: EpisodeOb
             idle = bool(cfg.episode.replan_when_idle) and bool(goal_reached.any())
             if due or (last_plan_step != step and (idle or planner.needs_replan(events))):
                 t0 = time.perf_counter()
-                frontiers, oracle = _reachable_frontiers(occ, robot_cells, cfg, geodesic_settings)
+                frontiers, oracle = _reachable_frontiers(occ, robot_cells, cfg, geodesic_settings, given_up.active(step))
                 if frontiers.empty:
                     done_reason = "complete"
                     break
@@ -171,22 +175,31 @@ def run_episode(cfg: DictConfig, scene_spec: str, seed: int, observer: EpisodeOb
                 break
 
             waypoints = np.full((n, 2), np.nan)
+            look = np.zeros(n, dtype=bool)
             for i in range(n):
                 if not assignment.has_goal()[i] or goal_reached[i]:
                     continue
                 goal = assignment.goals[i]
                 goal_xy = geometry.cell_to_world(goal)
-                if np.hypot(*(goal_xy - obs.poses[i, :2])) < goal_reached_m:
-                    goal_reached[i] = True
+                near_goal = np.hypot(*(goal_xy - obs.poses[i, :2])) < goal_reached_m
+                if not near_goal:
+                    waypoint, status = local.next_waypoint(occ, i, robot_cells[i], goal)
+                    if status == "ok":
+                        waypoints[i] = geometry.cell_to_world(waypoint)
+                        continue
+                    near_goal = status == "reached"
+                    if not near_goal:  # unreachable on the fine map though the coarse oracle said yes
+                        given_up.add(tuple(int(v) for v in goal), step)
+                # A frontier right behind the robot is only explored once the camera faces it: turn
+                # to it before asking for a new goal, or the planner hands back the same one.
+                if near_goal and look_steps[i] < look_limit and is_frontier(occ, goal[None], cfg.frontiers)[0]:
+                    waypoints[i], look[i] = goal_xy, True
+                    look_steps[i] += 1
                     continue
-                waypoint, status = local.next_waypoint(occ, i, robot_cells[i], goal)
-                if status != "ok":
-                    goal_reached[i] = True  # reached, or unreachable on the fine map: ask for a new goal
-                    continue
-                waypoints[i] = geometry.cell_to_world(waypoint)
-            if observer is not None and getattr(observer, "wants_paths", False):
-                observer.on_paths(step, [local.path(i, robot_cells[i]) for i in range(n)])
-            actions = controller.act(obs.poses, waypoints, obs.bumped)
+                goal_reached[i] = True
+                look_steps[i] = 0
+            actions = controller.act(obs.poses, waypoints, obs.bumped, look_at=look)
+            look_steps[look & (actions == Action.STAY)] = look_limit  # facing it already: done looking
 
             previous_poses = obs.poses
             obs = sim.step(actions)
@@ -211,8 +224,6 @@ def run_episode(cfg: DictConfig, scene_spec: str, seed: int, observer: EpisodeOb
     finally:
         sim.close()
 
-    per_robot = mapper.explored_area_by_robot()
-    union = float(occ.explored.sum())
     result = EpisodeResult(
         scene=scene.name,
         area_m2=round(truth_cells * cell_area, 2),
@@ -231,7 +242,7 @@ def run_episode(cfg: DictConfig, scene_spec: str, seed: int, observer: EpisodeOb
         wall_s=round(time.perf_counter() - wall_start, 3),
         steps_to_90=first_reach.get(0.9, -1),
         steps_to_95=first_reach.get(0.95, -1),
-        overlap_ratio=round(float(per_robot.sum()) / union - 1.0 if union > 0 else 0.0, 4),
+        overlap_ratio=round(float(mapper.overlap_ratio()), 4),
         explored_m2=round(float(occ.open.sum()) * cell_area, 2),
         plans=len(plan_ms),
         coverage_curve=coverage_curve,
@@ -241,18 +252,37 @@ def run_episode(cfg: DictConfig, scene_spec: str, seed: int, observer: EpisodeOb
     return result
 
 
-def _frontier_goals(occ: OccupancyMap, assignment: Assignment) -> np.ndarray:
+def _frontier_goals(occ: OccupancyMap, assignment: Assignment, cfg_frontiers: DictConfig) -> np.ndarray:
     has_goal = assignment.has_goal()
     out = np.zeros(len(has_goal), dtype=bool)
     if has_goal.any():
-        out[has_goal] = is_frontier(occ, assignment.goals[has_goal])
+        out[has_goal] = is_frontier(occ, assignment.goals[has_goal], cfg_frontiers)
     return out
 
 
+class GivenUpGoals:
+    """Goals the local planner could not reach, kept out of planning for a while: the coarse
+    global oracle can be more optimistic than the fine map, and the planner would pick them again."""
+
+    def __init__(self, memory_steps: int):
+        self.memory_steps = memory_steps
+        self._since: dict[tuple[int, int], int] = {}
+
+    def add(self, cell: tuple[int, int], step: int) -> None:
+        self._since[cell] = step
+
+    def active(self, step: int) -> np.ndarray:
+        self._since = {c: s for c, s in self._since.items() if step - s < self.memory_steps}
+        return np.array(list(self._since), dtype=np.int64).reshape(-1, 2)
+
+
 def _reachable_frontiers(
-    occ: OccupancyMap, robot_cells: np.ndarray, cfg: DictConfig, settings: GeodesicSettings
+    occ: OccupancyMap, robot_cells: np.ndarray, cfg: DictConfig, settings: GeodesicSettings, excluded: np.ndarray
 ) -> tuple[FrontierSet, GeodesicOracle]:
-    """Frontiers that at least one robot can reach; none left means the map is complete."""
+    """Frontiers that at least one robot can reach; none left means the map is complete.
+
+    Nodes in ``excluded`` (goals given up on) are left out; while such nodes are the only ones
+    left the episode is not complete, so they come back once their memory expires."""
     frontiers = extract_frontiers(occ, cfg.frontiers)
     oracle = GeodesicOracle(occ, settings)
     if frontiers.empty:
@@ -260,6 +290,13 @@ def _reachable_frontiers(
     node_d = oracle.matrix(robot_cells, frontiers.nodes)
     cell_d = np.min([oracle.distances(c, frontiers.cells) for c in robot_cells], axis=0)
     keep_nodes = np.isfinite(node_d).any(axis=0)
+    if len(excluded) and keep_nodes.sum() > 0:
+        # Node representatives move a little as the map grows: match within one node size.
+        node_cells = max(1, int(round(float(cfg.frontiers.node_m) / occ.geometry.resolution)))
+        gap = np.abs(frontiers.nodes[:, None, :] - excluded[None, :, :]).max(axis=2)
+        skip = (gap < node_cells).any(axis=1)
+        if (keep_nodes & ~skip).any():
+            keep_nodes &= ~skip
     keep_cells = np.isfinite(cell_d)
     reachable = FrontierSet(frontiers.cells[keep_cells], frontiers.nodes[keep_nodes], frontiers.node_sizes[keep_nodes])
     return reachable, oracle

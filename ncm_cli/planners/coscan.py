@@ -45,12 +45,29 @@ def geodesic_kmeans(
     k: int,
     iterations: int,
     rng: np.random.Generator,
+    init_cells: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(labels (M,) in [0, k) or -1 where no centre is reachable, centres (k,) member indices)."""
+    """(labels (M,) in [0, k) or -1 where no centre is reachable, centres (k,) member indices).
+
+    ``init_cells`` (the previous plan's centres) seed the centres at their nearest current
+    members; only the missing ones are drawn at random."""
     cells = np.asarray(cells, dtype=np.int64)
     w = np.maximum(np.asarray(weights, dtype=np.float64), 1.0)
     pts = cells.astype(np.float64)
-    centres = rng.choice(len(cells), size=k, replace=False, p=w / w.sum())
+    seeded: list[int] = []
+    if init_cells is not None and len(init_cells):
+        gap = ((pts[None, :, :] - np.asarray(init_cells, dtype=np.float64)[:, None, :]) ** 2).sum(axis=2)
+        for row in gap:
+            for j in np.argsort(row):
+                if int(j) not in seeded:
+                    seeded.append(int(j))
+                    break
+            if len(seeded) == k:
+                break
+    free = np.setdiff1d(np.arange(len(cells)), seeded)
+    p = w[free] / w[free].sum()
+    drawn = rng.choice(free, size=k - len(seeded), replace=False, p=p) if k > len(seeded) else []
+    centres = np.concatenate([np.asarray(seeded, dtype=np.int64), np.asarray(drawn, dtype=np.int64)])
 
     def nearest_centre(centres: np.ndarray) -> np.ndarray:
         d = oracle.matrix(cells[centres], cells)
@@ -92,6 +109,14 @@ class CoScanPlanner(ClassicalPlanner):
         self.last_labels = np.zeros(0, dtype=np.int64)
         self.last_centres = np.zeros(0, dtype=np.int64)
         self.last_clusters = np.zeros(0, dtype=np.int64)
+        # Event-driven replans come often; re-drawing every centre at random each time makes the
+        # clusters, and with them the robots' goals, jump about.
+        self.warm_start = bool(cfg.warm_start)
+        self._previous_centre_cells = np.zeros((0, 2), dtype=np.int64)
+
+    def reset(self, n_robots: int) -> None:
+        super().reset(n_robots)
+        self._previous_centre_cells = np.zeros((0, 2), dtype=np.int64)
 
     def assign(self, ctx: PlanningContext) -> np.ndarray:
         nodes, sizes = ctx.frontiers.nodes, ctx.frontiers.node_sizes
@@ -108,10 +133,12 @@ class CoScanPlanner(ClassicalPlanner):
         k = min(len(robots), len(candidates))
         oracle = coarser_oracle(ctx, self.cluster_downsample)
         labels, centres = geodesic_kmeans(
-            oracle, nodes[candidates], sizes[candidates], k, self.iterations, ctx.rng
+            oracle, nodes[candidates], sizes[candidates], k, self.iterations, ctx.rng,
+            init_cells=self._previous_centre_cells if self.warm_start else None,
         )
         self.last_labels[candidates] = labels
         self.last_centres = candidates[centres]
+        self._previous_centre_cells = nodes[self.last_centres]
 
         ot = cost[np.ix_(robots, candidates[centres])]
         tiled = np.tile(ot, (1, -(-len(robots) // k)))

@@ -1,0 +1,52 @@
+defaults:
+  - _common
+  - _self_
+
+# NeuralCoMapping (CVPR 2022): mGNN affinity + Sinkhorn assignment. See ncm_cli/ncm/.
+name: ncm
+checkpoint: null          # a model file (model.pt / checkpoint.pt) or a `ncm train` run dir;
+                          # null: the bundled ncm_cli/ncm/models/ncm_default.pt
+affinity: neural          # neural: the mGNN's robot->frontier edge logits (the paper);
+                          # geodesic: -geodesic distance, nothing learnt (ablation);
+                          # correlation: dot product of final robot / frontier features (ablation)
+history: true             # history-robot and history-goal nodes (false: the paper's ablation)
+sample: false             # false: deterministic one-to-one assignment (Hungarian on the Sinkhorn
+                          # output); true: each robot samples from its Sinkhorn row (the PPO action)
+replan_on_events: true    # the CoScan triggers (goal reached / no longer a frontier / one goal left)
+threads: 1                # torch CPU threads for the planner: tiny graphs run fastest on one
+
+# Graph inputs (a model must be used with the values it was trained with).
+history_cell_m: 0.4       # history nodes are de-duplicated on cells of this size
+dist_scale_m: 5.0         # geodesic edge input: 1.0 = this many metres ...
+dist_clip: 3.0            # ... clipped at this value (unreachable history pairs get it too)
+history_downsample: 3     # map cells per side of the grid for frontier <-> history-goal fields
+                          # (0: the geodesic grid); fields come from whichever set is smaller.
+                          # 3 = 30 cm cells on a 10 cm map: walls inflated to >= 5 cells (geodesic.inflate_m 0.2) never leak
+                          # (4 = 40 cm leaks through about half of them). Robot fields
+                          # (robot-frontier, robot-history-robot) always use the geodesic grid.
+history_fields_max: 8     # at most this many frontier <-> history-goal fields per plan (0: no cap):
+                          # more sources are pooled, each member's distance = its representative's
+                          # + the straight line between them
+
+# Architecture (paper appendix A; stored in a checkpoint and checked when loading it).
+type_encoding: onehot     # onehot: (x, y) + 4-way one-hot node type (f_init 6-32-...);
+                          # scalar: (x, y) + type / 3 in one flag (the paper's 3-32-...)
+hidden: 32                # node feature size
+init_dims: [32, 64, 128, 256]   # f_init hidden widths (then -> hidden)
+blocks: 3                 # N_l blocks of intra + inter graph ops
+heads: 4                  # intra-graph attention heads
+edge_hidden: 32           # f_edge 96-32-1 (96 = q + k + embedded distance)
+dist_embed: 32            # distance embedding MLP 1-32-32
+norm: layer               # layer | none: after each hidden FC layer (BatchNorm is fragile on
+                          # tiny variable-size graphs, so LayerNorm replaces the paper's BN)
+sinkhorn_iters: 5         # log-domain Sinkhorn iterations
+sinkhorn_scale: 15.0      # affinity logits are multiplied by this before Sinkhorn
+dustbin_init: 1.0         # initial (learnable) dustbin score; the geodesic ablation keeps it
+
+# `ncm bench plan` (ncm_cli/ncm/bench.py): a synthetic snapshot with this many frontier nodes.
+bench:
+  scene: procedural:mp3d-large:0
+  robots: 3
+  frontiers: 300
+  history_cycles: 20      # past planning cycles (3 history robots + 3 goals each, before dedup)
+  repeats: 10

@@ -1,0 +1,130 @@
+"""Frontier cells and pooled nodes on hand-built maps."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+from omegaconf import OmegaConf
+
+from ncm_cli.frontiers import extract_frontiers, frontier_mask, is_frontier
+from ncm_cli.types import GridGeometry, OccupancyMap
+
+REPO = Path(__file__).resolve().parents[1]
+CFG = OmegaConf.load(REPO / "conf" / "frontiers" / "default.yaml")
+
+
+def half_explored_room(size=100, explored_cols=50, res=0.1):
+    """A walled square room whose left part is mapped; the right part is unknown."""
+    geom = GridGeometry(shape=(size + 20, size + 20), resolution=res, origin=(0.0, 0.0))
+    walls = np.zeros(geom.shape, bool)
+    o = 10  # the room sits inside a margin of unknown space
+    walls[o, o : o + size] = walls[o + size - 1, o : o + size] = True
+    walls[o : o + size, o] = walls[o : o + size, o + size - 1] = True
+    explored = np.zeros(geom.shape, bool)
+    explored[o : o + size, o : o + explored_cols] = True
+    return OccupancyMap(geom, explored, walls & explored), o
+
+
+def test_half_explored_room_frontier_and_nodes():
+    occ, o = half_explored_room()
+    fs = extract_frontiers(occ, CFG)
+    edge_col = o + 49
+    # The frontier is exactly the last explored column, minus the cells within 2 of the walls.
+    clear = int(CFG.obstacle_clearance_cells)
+    expected_rows = np.arange(o + 1 + clear, o + 99 - clear)
+    assert set(map(tuple, fs.cells.tolist())) == {(r, edge_col) for r in expected_rows}
+    # 4-cell pools aligned to the map: rows o+3 .. o+96 = 13 .. 106 -> pools 3 .. 26.
+    k = int(round(CFG.node_m / occ.geometry.resolution))
+    pools = np.unique(expected_rows // k)
+    assert len(fs.nodes) == len(pools) == 24
+    assert fs.node_sizes.sum() == len(expected_rows)
+    sizes = dict(zip((fs.nodes[:, 0] // k).tolist(), fs.node_sizes.tolist()))
+    assert sizes[13 // k] == 3 and sizes[106 // k] == 3 and sizes[50 // k] == 4
+    # Representatives are frontier cells of their own pool, nearest to the members' centroid.
+    assert np.all(fs.nodes[:, 1] == edge_col)
+    for node in fs.nodes:
+        members = expected_rows[expected_rows // k == node[0] // k]
+        assert abs(node[0] - members.mean()) <= 0.5 + 1e-9
+    assert is_frontier(occ, fs.nodes, CFG).all()
+
+
+def test_closing_ignores_unknown_specks_and_obstacle_clearance():
+    occ, o = half_explored_room()
+    speck = (o + 50, o + 20)
+    occ.explored[speck] = False  # one cell between rays never seen
+    occ.explored[o + 30 : o + 32, o + 30] = False
+    occ.occupied[o + 70, o + 47] = True  # a chair leg near the frontier
+    occ.explored[o + 70, o + 47] = True
+    fs = extract_frontiers(occ, CFG)
+    assert not (fs.cells[:, 1] < o + 40).any()  # nothing around the specks
+    near = np.hypot(fs.cells[:, 0] - (o + 70), fs.cells[:, 1] - (o + 47)) <= CFG.obstacle_clearance_cells
+    assert not near.any()
+    assert ((fs.cells[:, 0] == o + 80) & (fs.cells[:, 1] == o + 49)).any()
+    # A real opening (3 cells wide) in the explored area is a frontier again.
+    occ.explored[o + 50 : o + 53, o + 20 : o + 23] = False
+    fs = extract_frontiers(occ, CFG)
+    assert (fs.cells[:, 1] < o + 40).sum() >= 8
+
+
+def test_map_border_is_not_a_frontier_and_empty_map():
+    geom = GridGeometry(shape=(40, 60), resolution=0.1, origin=(0.0, 0.0))
+    explored = np.zeros(geom.shape, bool)
+    explored[:, :30] = True  # touches the top, bottom and left borders
+    occ = OccupancyMap(geom, explored, np.zeros(geom.shape, bool))
+    fs = extract_frontiers(occ, CFG)
+    assert set(fs.cells[:, 1].tolist()) == {29}
+    assert len(fs.cells) == 40
+    empty = extract_frontiers(OccupancyMap(geom, np.zeros(geom.shape, bool), np.zeros(geom.shape, bool)), CFG)
+    assert empty.empty and empty.cells.shape == (0, 2) and empty.node_sizes.shape == (0,)
+    full = extract_frontiers(OccupancyMap(geom, np.ones(geom.shape, bool), np.zeros(geom.shape, bool)), CFG)
+    assert full.empty
+
+
+def test_is_frontier_matches_extract_on_random_maps():
+    rng = np.random.default_rng(3)
+    geom = GridGeometry(shape=(70, 90), resolution=0.1, origin=(-3.0, 2.0))
+    for trial in range(5):
+        explored = np.zeros(geom.shape, bool)
+        for _ in range(12):  # union of random rectangles, some touching the border
+            r, c = rng.integers(0, 60), rng.integers(0, 80)
+            explored[r : r + rng.integers(3, 25), c : c + rng.integers(3, 25)] = True
+        occupied = explored & (rng.random(geom.shape) < 0.03)
+        occ = OccupancyMap(geom, explored, occupied)
+        mask = frontier_mask(occ, CFG)
+        assert mask.any()
+        cells = np.argwhere(np.ones(geom.shape, bool))
+        np.testing.assert_array_equal(is_frontier(occ, cells, CFG), mask.ravel())
+        # With a radius: any frontier cell within it.
+        probe = cells[rng.choice(len(cells), 300, replace=False)]
+        near = is_frontier(occ, probe, CFG, radius_cells=2)
+        fr = np.argwhere(mask)
+        d = np.hypot(*(probe[:, None, :] - fr[None, :, :]).transpose(2, 0, 1)).min(axis=1)
+        np.testing.assert_array_equal(near, d <= 2 + 1e-9)
+    assert not is_frontier(occ, np.array([[-1, 5], [70, 0]]), CFG).any()
+
+
+def test_speed_on_600x600_map():
+    """A few ms on a 600x600 map (measured and printed)."""
+    rng = np.random.default_rng(0)
+    geom = GridGeometry(shape=(600, 600), resolution=0.1, origin=(0.0, 0.0))
+    yy, xx = np.mgrid[0:600, 0:600]
+    explored = ((yy - 300) ** 2 + (xx - 300) ** 2 < 250**2) & (rng.random(geom.shape) < 0.995)
+    explored &= ~((yy % 60 < 8) & (xx % 70 < 10))  # unknown pockets: lots of frontier
+    occupied = explored & ((yy % 50 == 0) | (xx % 50 == 0)) & (xx % 50 > 10)
+    occ = OccupancyMap(geom, explored, occupied)
+    extract_frontiers(occ, CFG)
+    reps = 20
+    t0 = time.perf_counter()
+    for _ in range(reps):
+        fs = extract_frontiers(occ, CFG)
+    ms = (time.perf_counter() - t0) / reps * 1e3
+    goals = fs.nodes[:9]
+    t0 = time.perf_counter()
+    for _ in range(200):
+        is_frontier(occ, goals, CFG)
+    check_us = (time.perf_counter() - t0) / 200 * 1e6
+    print(f"frontiers: extract {ms:.2f} ms on 600x600 ({len(fs.cells)} cells, {len(fs.nodes)} nodes); "
+          f"is_frontier(9 goals) {check_us:.0f} us")
+    assert ms < 30.0 and check_us < 2000  # loose bounds for a shared machine
