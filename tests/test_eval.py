@@ -1,0 +1,103 @@
+"""End to end: episodes, `ncm eval` outputs, resume and determinism."""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from ncm_cli.config import compose
+from ncm_cli.episode import run_episode
+from ncm_cli.experiments.evaluate import EPISODE_COLUMNS
+
+REPO = Path(__file__).resolve().parents[1]
+LAB_IPA = REPO.parent / "shared" / "scenes" / "ipa" / "lab_ipa.yaml"
+REQUIRED = (
+    "scene,area_m2,size_bin,planner,robots,seed,sim,steps,coverage,done_reason,plan_ms_mean,plan_ms_p95,"
+    "path_length_m,collisions,wall_s"
+).split(",")
+CLOCK_COLUMNS = {"wall_s", "plan_ms_mean", "plan_ms_p95"}
+
+
+def ncm(*args: str, cwd=None) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "ncm_cli.cli", *args], capture_output=True, text=True, timeout=900, cwd=cwd)
+
+
+def rows_of(run_dir: Path) -> list[dict]:
+    with open(run_dir / "episodes.csv", newline="") as handle:
+        return list(csv.DictReader(handle))
+
+
+@pytest.mark.parametrize("planner", ["greedy", "voronoi", "mtsp", "coscan"])
+def test_every_planner_completes_lab_ipa_on_the_grid_sim(planner):
+    cfg = compose(["sim=grid", f"planner={planner}", "robots=3"])
+    result = run_episode(cfg, str(LAB_IPA), seed=0)
+    assert result.done_reason == "complete", result
+    assert result.coverage >= 0.95, result
+    assert 0 < result.steps < 6000
+    assert result.steps_to_90 <= result.steps_to_95 <= result.steps
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("planner", ["greedy", "voronoi", "mtsp", "coscan"])
+def test_every_planner_completes_lab_ipa_on_pybullet(planner):
+    cfg = compose(["sim=pybullet", f"planner={planner}", "robots=3"])
+    result = run_episode(cfg, str(LAB_IPA), seed=0)
+    assert result.done_reason == "complete", result
+    assert result.coverage >= 0.95, result
+
+
+def test_same_config_and_seed_give_the_same_episode():
+    cfg = compose(["sim=grid", "planner=coscan", "scene=procedural:small:1", "episode.max_steps_base=300"])
+    first = run_episode(cfg, cfg.scene, seed=4)
+    second = run_episode(cfg, cfg.scene, seed=4)
+    strip = lambda r: {k: v for k, v in r.row().items() if k not in CLOCK_COLUMNS}  # noqa: E731
+    assert strip(first) == strip(second)
+    assert first.coverage_curve == second.coverage_curve
+    other = run_episode(cfg, cfg.scene, seed=5)
+    assert other.coverage_curve != first.coverage_curve
+
+
+def test_eval_writes_the_tables_and_resumes_without_rerunning(tmp_path):
+    out = tmp_path / "run"
+    args = ("eval", "sim=grid", "planner=greedy,coscan", "scenes=procedural:small:0,1", "--episodes", "1", "--out", str(out))
+    proc = ncm(*args)
+    assert proc.returncode == 0, proc.stderr
+    rows = rows_of(out)
+    assert len(rows) == 4
+    assert set(REQUIRED) <= set(rows[0]) and list(rows[0]) == EPISODE_COLUMNS
+    for row in rows:
+        assert 0.0 <= float(row["coverage"]) <= 1.0
+        assert row["done_reason"] in {"complete", "max_steps", "stuck"}
+    summary = json.loads((out / "summary.json").read_text())
+    assert {r["planner"] for r in summary["rows"]} == {"greedy", "coscan"}
+    assert all(r["steps_change_pct_vs_best_other"] is not None for r in summary["rows"])
+    assert "| size bin | planner |" in (out / "summary.md").read_text()
+
+    # Simulate an interruption: the last episode is lost; resume reruns only that one.
+    kept = rows[:-1]
+    with open(out / "episodes.csv", "w", newline="") as handle:
+        writer = csv.DictWriter(handle, fieldnames=EPISODE_COLUMNS)
+        writer.writeheader()
+        writer.writerows(kept)
+    proc = ncm("eval", f"resume={out}")
+    assert proc.returncode == 0, proc.stderr
+    resumed = rows_of(out)
+    assert len(resumed) == 4
+    assert resumed[:3] == kept  # untouched, wall-clock included: not rerun
+    lost, redone = rows[-1], resumed[-1]
+    assert {k: v for k, v in lost.items() if k not in CLOCK_COLUMNS} == {
+        k: v for k, v in redone.items() if k not in CLOCK_COLUMNS
+    }
+
+
+def test_eval_bad_scene_is_one_line_and_writes_nothing(tmp_path):
+    out = tmp_path / "run"
+    proc = ncm("eval", "sim=grid", f"scene={tmp_path / 'missing.yaml'}", "--out", str(out))
+    assert proc.returncode == 2
+    assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr
+    assert not (out / "episodes.csv").exists()
