@@ -78,7 +78,7 @@ procedural:
   furniture_clearance_m: 0.25     # a room must stay connected for a body of this radius
 
 bench:
-  steps: 300              # steps per scene and backend (bench sim) / per episode run (bench episode)
+  steps: 600              # steps per scene and backend (bench sim) / per episode run (bench episode)
   robots: 3
   # Scenes, relative to the working directory: the shared real maps of a checkout, plus a
   # built-in procedural one.

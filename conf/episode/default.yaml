@@ -7,3 +7,4 @@ goal_reached_m: 0.3           # a robot within this distance of its goal has rea
 coverage_thresholds: [0.9, 0.95]   # record the steps at which coverage first reaches these
 look_at_goal_steps: 16        # a robot at a still-unseen goal turns to face it for up to this many steps
 unreachable_goal_memory_steps: 100   # goals the local planner cannot reach are skipped this long
+min_replan_interval_steps: 5   # event-driven replans come at least this many steps after the last plan (1 s of sim time)

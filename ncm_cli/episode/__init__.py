@@ -43,7 +43,8 @@ class EpisodeResult:
     plan_ms_p95: float
     path_length_m: float
     collisions: int
-    wall_s: float
+    wall_s: float  # the whole episode, scene loading included
+    loop_s: float  # the step loop alone (sim + mapping + planning)
     steps_to_90: int  # -1 when never reached
     steps_to_95: int
     overlap_ratio: float
@@ -117,6 +118,7 @@ def run_episode(cfg: DictConfig, scene_spec: str, seed: int, observer: EpisodeOb
 
     try:
         obs = sim.reset(scene, starts, seed)
+        loop_start = time.perf_counter()
         occ = mapper.update(obs)
         if observer is not None and hasattr(observer, "on_reset"):
             observer.on_reset(scene, cfg, obs, occ)
@@ -134,6 +136,7 @@ def run_episode(cfg: DictConfig, scene_spec: str, seed: int, observer: EpisodeOb
         done_reason = "max_steps"
         goal_reached_m = float(cfg.episode.goal_reached_m)
         plan_every = int(cfg.planner.plan_every)
+        min_gap = max(1, int(cfg.episode.min_replan_interval_steps))
         last_plan_step = None
         look_steps = np.zeros(n, dtype=np.int64)
         look_limit = int(cfg.episode.look_at_goal_steps)
@@ -153,7 +156,10 @@ def run_episode(cfg: DictConfig, scene_spec: str, seed: int, observer: EpisodeOb
             # A robot that reached (or gave up on) its goal since the last plan waits for one; a
             # robot the planner left without a goal does not trigger a replan every step.
             idle = bool(cfg.episode.replan_when_idle) and bool(goal_reached.any())
-            if due or (last_plan_step != step and (idle or planner.needs_replan(events))):
+            # Event-driven replans (idle robots, planner events) wait a few steps after the last
+            # plan: events come in bursts as a goal's surroundings are seen, and each plan costs FMM fields.
+            settled = last_plan_step is not None and step - last_plan_step >= min_gap
+            if due or (settled and (idle or planner.needs_replan(events))):
                 t0 = time.perf_counter()
                 frontiers, oracle = _reachable_frontiers(occ, robot_cells, cfg, geodesic_settings, given_up.active(step))
                 if frontiers.empty:
@@ -221,6 +227,7 @@ def run_episode(cfg: DictConfig, scene_spec: str, seed: int, observer: EpisodeOb
             if still_steps >= int(cfg.episode.stuck_steps) and np.all(actions != Action.STAY):
                 done_reason = "stuck"
                 break
+        loop_s = time.perf_counter() - loop_start
     finally:
         sim.close()
 
@@ -240,6 +247,7 @@ def run_episode(cfg: DictConfig, scene_spec: str, seed: int, observer: EpisodeOb
         path_length_m=round(path_length, 3),
         collisions=collisions,
         wall_s=round(time.perf_counter() - wall_start, 3),
+        loop_s=round(loop_s, 3),
         steps_to_90=first_reach.get(0.9, -1),
         steps_to_95=first_reach.get(0.95, -1),
         overlap_ratio=round(float(mapper.overlap_ratio()), 4),

@@ -10,23 +10,11 @@ from __future__ import annotations
 import json
 import sys
 
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 from rich.console import Console
 from rich.table import Table
 
-from ncm_cli.config import compose
-
-
-def _with(cfg: DictConfig, **updates) -> DictConfig:
-    merged = OmegaConf.merge(cfg, OmegaConf.create(updates))
-    return merged
-
-
-def _backend_cfg(cfg: DictConfig, backend: str) -> DictConfig:
-    """The composed config with another `sim` group, keeping every other choice and override."""
-    other = compose([f"sim={backend}"])
-    out = OmegaConf.merge(cfg, {"sim": other.sim})
-    return out
+from ncm_cli.config import with_group, with_values
 
 
 def bench_sim_cli(cfg: DictConfig, steps: int | None, as_json: bool) -> dict:
@@ -35,7 +23,7 @@ def bench_sim_cli(cfg: DictConfig, steps: int | None, as_json: bool) -> dict:
 
     steps = int(steps or cfg.bench.steps)
     scenes = [load_scene(str(spec), cfg) for spec in cfg.bench.sim_scenes]
-    cfg = _with(cfg, robots=int(cfg.bench.robots))
+    cfg = with_values(cfg, robots=int(cfg.bench.robots))
     result = bench_sim(cfg, scenes, steps)
     _emit(result, as_json, "ncm bench sim: robot-steps per second (3 robots, depth images)")
     return result
@@ -46,22 +34,25 @@ def bench_episode_cli(cfg: DictConfig, steps: int | None, as_json: bool) -> dict
 
     steps = int(steps or cfg.bench.steps)
     scene = str(cfg.bench.episode_scene)
-    base = _with(cfg, robots=int(cfg.bench.robots), episode={"max_steps_base": steps, "max_steps_per_m2": 0})
+    base = with_values(cfg, robots=int(cfg.bench.robots), episode={"max_steps_base": steps, "max_steps_per_m2": 0})
     result: dict = {}
     for backend in ("grid", "pybullet"):
-        run = run_episode(_backend_cfg(base, backend), scene, int(cfg.seed))
+        run = run_episode(with_group(base, "sim", backend), scene, int(cfg.seed))
         result[backend] = {
-            "robot_steps_per_s": run.steps * run.robots / run.wall_s,
+            "robot_steps_per_s": run.steps * run.robots / run.loop_s,
+            "robot_steps_per_s_with_setup": run.steps * run.robots / run.wall_s,
             "steps": run.steps,
             "wall_s": run.wall_s,
             "coverage": run.coverage,
         }
-    plan_ms = {}
+    plan_ms, grid_rate = {}, {}
     for planner in cfg.bench.planners:
-        planner_cfg = OmegaConf.merge(base, {"planner": compose([f"planner={planner}"]).planner})
-        run = run_episode(_backend_cfg(planner_cfg, "grid"), scene, int(cfg.seed))
+        planner_cfg = with_group(with_group(base, "planner", str(planner)), "sim", "grid")
+        run = run_episode(planner_cfg, scene, int(cfg.seed))
         plan_ms[str(planner)] = run.plan_ms_mean
+        grid_rate[str(planner)] = run.steps * run.robots / run.loop_s
     result["plan_ms"] = plan_ms
+    result["grid_robot_steps_per_s_by_planner"] = grid_rate
     _emit(result, as_json, f"ncm bench episode: {scene}, {cfg.bench.robots} robots, {steps} steps")
     return result
 

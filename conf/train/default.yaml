@@ -1,0 +1,38 @@
+# `ncm train`: PPO for the NeuralCoMapping planner (ncm_cli/train/). The planner group must be
+# ncm (`planner.*` keys shape the model); robots, seed, sim, episode.* apply to the rollouts.
+# Defaults are the paper's appendix A and the authors' code (method notes).
+scenes: procedural:small,middle,large:0-999   # training scene set (never ../shared/scenes: refused)
+workers: null                 # rollout processes; null: the CPU count
+episodes_per_update: 12       # whole episodes per PPO update (the paper: 12 parallel workers,
+                              # one update per episode each)
+updates: 1000                 # total PPO updates (resume continues up to this)
+save_every: 10                # checkpoint every this many updates (and at the end)
+init: null                    # a model file to start the actor from (null: random weights)
+learner_threads: null         # torch threads for the PPO update; null: torch's default
+
+# Reward per planning cycle: reward_step x steps in the cycle + reward_area x new open m2
+# (ground-truth-masked coverage increase x ground-truth open area).
+reward_step: -0.015
+reward_area: 0.005
+
+# PPO (CleanRL-style clipped surrogate).
+epochs: 4
+minibatches: 12               # fewer when a batch has fewer decisions
+lr_actor: 5.0e-4
+lr_critic: 2.5e-5
+adam_eps: 1.0e-5
+gamma: 0.99                   # per decision (planning cycle)
+gae_lambda: 0.95
+clip: 0.2
+clip_value: true              # clipped value loss (CleanRL's clip_vloss)
+ent_coef: 1.0e-4
+vf_coef: 3.0
+max_grad_norm: 0.5
+norm_adv: true                # advantages normalised per mini-batch
+target_kl: null               # stop the epochs early above this approx KL (null: never)
+chunk_elements: 3000000       # padded activations per forward chunk (bounds learner memory)
+
+# Privileged critic: CNN over explored / occupied / ground-truth open / robots at this size.
+critic_size: 64
+critic_channels: [16, 32, 32, 32]
+critic_hidden: 128
