@@ -14,8 +14,8 @@ defaults:
 # One scene (procedural:<bin>:<seed>, a ROS map YAML, or a mesh) ...
 scene: procedural:middle:0
 # ... or a scene set for sweeps: a directory, a glob, a comma list, or procedural:<bins>:<seeds>
-# (e.g. procedural:small,middle:0-4). When set, commands that sweep use it instead of `scene`.
-scenes: null
+# (e.g. procedural:small,middle:0-4). `ncm eval` runs `scenes` unless `scene=` is given.
+scenes: procedural:small,middle,large:0
 
 robots: 3
 seed: 0

@@ -92,6 +92,8 @@ def eval_command(
         run_dir = Path(resume[0])
         spec = runio.load_run_spec(run_dir, "eval")
         given = [o for o in spec["overrides"] if not o.startswith("out=")] + [f"out={run_dir}"]
+    if any(o.startswith("scene=") for o in given) and not any(o.startswith("scenes=") for o in given):
+        given.append("scenes=null")  # `scene=X` means just that scene, not the default set
     planners, rest = split_sweep(given, "planner")
     if jobs is not None:
         rest.append(f"jobs={jobs}")

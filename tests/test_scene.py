@@ -220,7 +220,10 @@ def test_ros_map_flip_and_origin(cfg, tmp_path):
     expected[p < 0.1] = FREE
     expected = expected[::-1]  # image row 0 is the top = the highest y
     inner = (slice(1, -1), slice(1, -1))  # the border ring is forced to OUTSIDE
-    assert np.array_equal(scene.occupancy[inner], expected[inner])
+    # identical except the free cells that seal corner-only wall contacts (seal_diagonal_gaps)
+    diff = scene.occupancy[inner] != expected[inner]
+    assert np.all(expected[inner][diff] == FREE) and np.all(scene.occupancy[inner][diff] == WALL)
+    assert diff.sum() < 0.05 * (expected == WALL).sum()
     # a wall pixel in the image is a wall at the right world position
     i, j = np.argwhere(p > 0.65)[0]
     x = -3.5 + (j + 0.5) * 0.05
@@ -232,7 +235,9 @@ def test_ros_map_flip_and_origin(cfg, tmp_path):
     negated.write_text(f"image: {image}\nresolution: 0.05\norigin: [0, 0, 0]\nnegate: 1\n"
                        "occupied_thresh: 0.65\nfree_thresh: 0.1\n")
     inv = load_scene(str(negated), cfg)
-    assert np.array_equal(inv.occupancy[inner] == WALL, scene.occupancy[inner] == FREE)
+    # negation swaps walls and free space (up to the cells that seal corner-only contacts)
+    swapped = (inv.occupancy[inner] == WALL) != (scene.occupancy[inner] == FREE)
+    assert swapped.mean() < 0.01
 
 
 @needs_maps
@@ -475,3 +480,34 @@ def test_preview_and_stats(cfg, tmp_path):
     assert stats["grid_shape"] == list(scene.occupancy.shape) and stats["resolution"] == 0.05
     w, h = scene.geometry.extent
     assert stats["width_m"] == pytest.approx(w, abs=1e-3) and stats["height_m"] == pytest.approx(h, abs=1e-3)
+
+
+def test_drawn_staircase_walls_have_no_corner_gaps():
+    from ncm_cli.scene._common import seal_diagonal_gaps
+    from ncm_cli.types import FREE, WALL
+
+    occ = np.full((6, 6), FREE, dtype=np.uint8)
+    for i in range(6):
+        occ[i, i] = WALL  # a one-pixel diagonal wall: corner contacts only
+    assert seal_diagonal_gaps(occ, WALL) > 0
+    solid = occ != FREE
+    gaps = (solid[:-1, :-1] & solid[1:, 1:] & ~solid[:-1, 1:] & ~solid[1:, :-1]) | (
+        solid[:-1, 1:] & solid[1:, :-1] & ~solid[:-1, :-1] & ~solid[1:, 1:]
+    )
+    assert not gaps.any()
+    # the two sides of the wall are no longer 4- or 8-connected through it
+    from scipy import ndimage
+
+    labels, count = ndimage.label(~solid, structure=np.ones((3, 3)))
+    assert count == 2
+
+
+def test_real_maps_load_without_corner_gaps():
+    from ncm_cli.types import FREE
+
+    scene = load_scene(str(SCENES / "ipa" / "lab_ipa.yaml"), compose([]))
+    solid = scene.occupancy != FREE
+    gaps = (solid[:-1, :-1] & solid[1:, 1:] & ~solid[:-1, 1:] & ~solid[1:, :-1]) | (
+        solid[:-1, 1:] & solid[1:, :-1] & ~solid[:-1, :-1] & ~solid[1:, 1:]
+    )
+    assert not gaps.any()

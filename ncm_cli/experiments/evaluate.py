@@ -111,7 +111,7 @@ def run_eval(configs: list[DictConfig], overrides: list[str], run_dir: Path | No
     summary = summarise(rows)
     runio.write_json(run_dir / "summary.json", summary)
     runio.atomic_write_text(run_dir / "summary.md", summary_markdown(summary))
-    Console().print(summary_table(summary))
+    Console(width=max(Console().width, 110)).print(summary_table(summary))
     console.print(f"wrote {episodes_csv}, {run_dir / 'summary.md'}, {run_dir / 'summary.json'}")
     return run_dir
 

@@ -47,3 +47,30 @@ def disk(radius_cells: float) -> np.ndarray:
     r = int(np.ceil(radius_cells))
     yy, xx = np.mgrid[-r : r + 1, -r : r + 1]
     return (xx * xx + yy * yy) <= radius_cells * radius_cells + 1e-9
+
+
+def seal_diagonal_gaps(occupancy: np.ndarray, fill: int) -> int:
+    """Make solid cells 4-connected where they only touch at a corner.
+
+    Drawn maps draw slanted walls as one-pixel staircases; two solid cells meeting only at a
+    corner leave a zero-width gap that a ray caster, a disk collision test or a flood fill
+    passes through, although no real wall has one. Each such 2x2 block gets one free cell
+    filled. Returns the number of cells filled.
+    """
+    solid = occupancy != FREE
+    filled = 0
+    for _ in range(4):  # filling can expose a new corner contact next to the old one
+        a, b = solid[:-1, :-1], solid[:-1, 1:]
+        c, d = solid[1:, :-1], solid[1:, 1:]
+        main = a & d & ~b & ~c  # solids on the main diagonal: fill the top-right cell
+        anti = b & c & ~a & ~d  # solids on the anti-diagonal: fill the top-left cell
+        rows, cols = np.nonzero(main)
+        arows, acols = np.nonzero(anti)
+        if len(rows) == 0 and len(arows) == 0:
+            break
+        occupancy[rows, cols + 1] = fill
+        occupancy[arows, acols] = fill
+        solid[rows, cols + 1] = True
+        solid[arows, acols] = True
+        filled += len(rows) + len(arows)
+    return filled

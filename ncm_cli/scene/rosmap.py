@@ -25,7 +25,7 @@ import yaml
 from PIL import Image, UnidentifiedImageError
 
 from ncm_cli.errors import NcmError
-from ncm_cli.scene._common import clear_border, heights_from_occupancy
+from ncm_cli.scene._common import clear_border, heights_from_occupancy, seal_diagonal_gaps
 from ncm_cli.types import FREE, OUTSIDE, WALL, GridGeometry, Scene
 
 # Pillow refuses images beyond ~179 Mpx by default as a decompression-bomb guard; a floor plan at
@@ -91,6 +91,7 @@ def load_ros_map(path: Path, slcfg) -> Scene:
         occupancy[occupancy == OUTSIDE] = FREE
     occupancy = np.ascontiguousarray(occupancy[::-1])
     clear_border(occupancy)
+    seal_diagonal_gaps(occupancy, WALL)
     if not (occupancy == FREE).any():
         raise NcmError(f"map {path} has no free space (free_thresh {free_t}, negate {negate})")
     wall_height = float(slcfg.wall_height)
