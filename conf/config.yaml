@@ -9,6 +9,7 @@ defaults:
   - controller: default
   - episode: default
   - log: default
+  - train: default
   - _self_
 
 # One scene (procedural:<bin>:<seed>, a ROS map YAML, or a mesh) ...

@@ -116,9 +116,23 @@ def train_command(
     out: Optional[Path] = typer.Option(None, "--out", "-o"),
     cfg_only: bool = CFG_OPT,
 ) -> None:
-    """Train the NeuralCoMapping planner with PPO."""
-    _compose(overrides, robots=robots, seed=seed, out=out, show_cfg=cfg_only)
-    _not_yet("train", "the learned planner and PPO training arrive with the NeuralCoMapping issue")
+    """Train the NeuralCoMapping planner with PPO (`resume=<run dir>` continues a run)."""
+    from ncm_cli.config import compose, to_yaml
+    from ncm_cli.experiments.evaluate import split_sweep
+    from ncm_cli.train import train_cli
+    from ncm_cli.train.trainer import train_overrides
+
+    given = _option_overrides(robots=robots, seed=seed, out=out) + list(overrides or [])
+    resume, given = split_sweep(given, "resume")
+    if resume:
+        train_cli(None, resume_dir=Path(resume[0]), overrides=given)
+        return
+    cfg = compose(train_overrides(given))  # planner=ncm sim=grid unless given
+    _validate(cfg)
+    if cfg_only:
+        typer.echo(to_yaml(cfg), nl=False)
+        raise typer.Exit(0)
+    train_cli(cfg)
 
 
 @app.command("ablate")
@@ -240,6 +254,18 @@ def bench_episode_command(
 
     cfg = _compose(overrides)
     bench_episode_cli(cfg, steps=steps, as_json=as_json)
+
+
+@bench_app.command("plan")
+def bench_plan_command(
+    overrides: Optional[List[str]] = OVERRIDES,
+    as_json: bool = BENCH_JSON,
+) -> None:
+    """Global planning ms of NeuralCoMapping (network alone and with FMM fields) and CoScan."""
+    from ncm_cli.ncm.bench import bench_plan_cli
+
+    cfg = _compose(["planner=ncm"] + list(overrides or []))
+    bench_plan_cli(cfg, as_json)
 
 
 def main(argv: Optional[List[str]] = None) -> None:

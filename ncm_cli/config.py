@@ -83,6 +83,22 @@ def _groups() -> list[str]:
     return sorted(p.name for p in config_dir().iterdir() if p.is_dir())
 
 
+def with_group(cfg: DictConfig, group: str, choice: str) -> DictConfig:
+    """A copy of ``cfg`` with one config group swapped for another choice (other keys kept)."""
+    swapped = compose([f"{group}={choice}"])[group]
+    out = OmegaConf.create(OmegaConf.to_container(cfg, resolve=True))
+    out[group] = swapped
+    OmegaConf.set_struct(out, True)
+    return out
+
+
+def with_values(cfg: DictConfig, **updates) -> DictConfig:
+    """A copy of ``cfg`` with some values changed (keys must exist)."""
+    out = OmegaConf.create(OmegaConf.to_container(cfg, resolve=True))
+    OmegaConf.set_struct(out, True)
+    return OmegaConf.merge(out, updates)
+
+
 def robot_spec(cfg: DictConfig) -> RobotSpec:
     r = cfg.robot
     return RobotSpec(

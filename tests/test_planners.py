@@ -120,7 +120,7 @@ def open_corridor():
 
 def test_registry_builds_each_planner(cfgs):
     classes = {"greedy": GreedyPlanner, "voronoi": VoronoiPlanner, "mtsp": MTSPPlanner, "coscan": CoScanPlanner}
-    assert set(PLANNERS) == set(classes)
+    assert set(classes) <= set(PLANNERS)
     for name, cls in classes.items():
         planner = make_planner(cfgs[name].planner)
         assert type(planner) is cls and planner.name == name

@@ -10,7 +10,7 @@ affinity: neural          # neural: the mGNN's robot->frontier edge logits (the 
                           # geodesic: -geodesic distance, nothing learnt (ablation);
                           # correlation: dot product of final robot / frontier features (ablation)
 history: true             # history-robot and history-goal nodes (false: the paper's ablation)
-sample: false             # false: deterministic one-to-one assignment (Hungarian on the Sinkhorn
+sample: false             # false: deterministic one-to-one assignment (Hungarian on the log Sinkhorn
                           # output); true: each robot samples from its Sinkhorn row (the PPO action)
 replan_on_events: true    # the CoScan triggers (goal reached / no longer a frontier / one goal left)
 threads: 1                # torch CPU threads for the planner: tiny graphs run fastest on one
@@ -49,4 +49,5 @@ bench:
   robots: 3
   frontiers: 300
   history_cycles: 20      # past planning cycles (3 history robots + 3 goals each, before dedup)
+  explore_radius_m: 3.0   # the map is explored in discs of this radius around random free points
   repeats: 10

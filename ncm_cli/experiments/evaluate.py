@@ -46,6 +46,7 @@ def _episode_job(cfg_container: dict, scene_spec: str, seed: int, run_dir: str |
 
 def run_eval(configs: list[DictConfig], overrides: list[str], run_dir: Path | None, resuming: bool) -> Path:
     """Run the sweep of ``configs`` (one per planner) and write the run directory."""
+    from ncm_cli.planners import make_planner
     from ncm_cli.scene import load_scene, resolve_scene_set
 
     console = Console(stderr=True)
@@ -56,6 +57,8 @@ def run_eval(configs: list[DictConfig], overrides: list[str], run_dir: Path | No
     scene_specs = resolve_scene_set(str(base.scenes if base.scenes else base.scene))
     for spec in scene_specs:  # fail fast, before any worker starts, on a scene that cannot load
         load_scene(spec, base)
+    for cfg in configs:  # ... and on a planner that cannot be built (e.g. a missing model)
+        make_planner(cfg.planner)
     seeds = [int(base.seed) + k for k in range(int(base.episodes))]
 
     rows: list[dict] = []

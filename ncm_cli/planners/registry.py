@@ -11,12 +11,20 @@ from ncm_cli.planners.greedy import GreedyPlanner
 from ncm_cli.planners.mtsp import MTSPPlanner
 from ncm_cli.planners.voronoi import VoronoiPlanner
 
+
+def _ncm(cfg_planner: DictConfig) -> GlobalPlanner:  # imports torch only when the learned planner runs
+    from ncm_cli.ncm.planner import NeuralCoMappingPlanner
+
+    return NeuralCoMappingPlanner(cfg_planner)
+
+
 # Further planners (the learned one) register by adding an entry here.
 PLANNERS: dict[str, type[GlobalPlanner]] = {
     "greedy": GreedyPlanner,
     "voronoi": VoronoiPlanner,
     "mtsp": MTSPPlanner,
     "coscan": CoScanPlanner,
+    "ncm": _ncm,
 }
 
 

@@ -1,0 +1,414 @@
+"""The multiplex graph neural network (mGNN) and the Sinkhorn assignment layer.
+
+Paper section 4.2 and appendix A, with the authors' code facts from the method notes:
+
+- f_init: MLP (x, y, type) -> 32, shared by all four node sets: 6-32-64-128-256-32 with a
+  one-hot type (``type_encoding: onehot``, default) or 3-32-... with the paper's scalar flag
+  (``scalar``: type index / 3).
+- N_l blocks, each = an intra-graph op then the inter-graph ops robot-frontier,
+  robot-history-robot, frontier-history-goal in sequence.
+  - Intra: 4-head attention within each set (q/k/v 32-32), update v + f_node([v, message]),
+    f_node 64-64-32; one module per block, shared by the sets (the type is in the features).
+  - Inter: edge logit f_edge([q_i, k_j, emb(d_ij)]) (f_edge 96-32-1, emb 1-32-32 on the normalised
+    geodesic distance), softmax over the neighbours, the same residual f_node update.
+    Robot <-> frontier updates both sets from the same input features; the history cross graphs
+    send messages from history nodes to robots / frontiers only (history nodes are memory and
+    are updated by their intra op), which halves the cost of the largest graph
+    (frontiers x history goals). One distance embedding per cross graph, shared by its blocks.
+- A node with no neighbour in a cross graph (no history yet, a robot that reaches nothing) keeps
+  its features, so an empty history set equals no history op, and a padded batch equals its
+  graphs run one by one.
+- The affinity is the last block's robot->frontier edge logits. Everything after them in the
+  last block cannot change the output, so it is not computed (``affinity: correlation``, the
+  ablation, needs the final features: robot . frontier / sqrt(32), and runs the full last block).
+- Normalisation: the paper follows every FC layer with BatchNorm + ReLU; with tiny graphs of
+  varying size batch statistics are meaningless, so the node MLPs (f_init, f_node) use LayerNorm +
+  ReLU on their hidden layers (``norm: layer``, or ``none``) and end linear, so features and
+  logits can be negative. The per-edge MLPs (emb, f_edge) have no norm: they run on every edge,
+  where a LayerNorm would cost more than the rest of the network.
+- Sinkhorn (SuperGlue style, log domain, ``sinkhorn_iters``): a learnable dustbin row and column
+  absorb the mass of unmatched robots / frontiers, so the counts need not match; logits are
+  multiplied by ``sinkhorn_scale`` (15, the authors') first, and the dustbin is dropped after.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import torch
+from omegaconf import DictConfig
+from torch import nn
+
+from ncm_cli.errors import NcmError
+from ncm_cli.ncm.graph import SETS, GraphBatch
+
+NEG = -1e9  # "never": a finite stand-in for -inf keeps gradients free of NaN
+AFFINITIES = ("neural", "geodesic", "correlation")
+
+
+@dataclass(frozen=True)
+class Arch:
+    """Everything that fixes a model's weights and their meaning (saved in checkpoints)."""
+
+    affinity: str
+    history: bool
+    type_encoding: str
+    hidden: int
+    init_dims: tuple[int, ...]
+    blocks: int
+    heads: int
+    edge_hidden: int
+    dist_embed: int
+    norm: str
+    sinkhorn_scale: float
+    dist_scale_m: float
+    dist_clip: float
+
+    @staticmethod
+    def from_cfg(cfg: DictConfig) -> "Arch":
+        arch = Arch(
+            affinity=str(cfg.affinity),
+            history=bool(cfg.history),
+            type_encoding=str(cfg.type_encoding),
+            hidden=int(cfg.hidden),
+            init_dims=tuple(int(d) for d in cfg.init_dims),
+            blocks=int(cfg.blocks),
+            heads=int(cfg.heads),
+            edge_hidden=int(cfg.edge_hidden),
+            dist_embed=int(cfg.dist_embed),
+            norm=str(cfg.norm),
+            sinkhorn_scale=float(cfg.sinkhorn_scale),
+            dist_scale_m=float(cfg.dist_scale_m),
+            dist_clip=float(cfg.dist_clip),
+        )
+        arch.validate()
+        return arch
+
+    def validate(self) -> None:
+        if self.affinity not in AFFINITIES:
+            raise NcmError(f"planner.affinity={self.affinity!r} is not valid; choose one of: {', '.join(AFFINITIES)}")
+        if self.type_encoding not in ("onehot", "scalar"):
+            raise NcmError(f"planner.type_encoding={self.type_encoding!r} is not valid; choose onehot or scalar")
+        if self.norm not in ("layer", "none"):
+            raise NcmError(f"planner.norm={self.norm!r} is not valid; choose layer or none")
+        if self.blocks < 1 or self.hidden < 1 or self.heads < 1 or self.hidden % self.heads:
+            raise NcmError(
+                f"planner.blocks >= 1 and planner.hidden divisible by planner.heads required "
+                f"(blocks={self.blocks}, hidden={self.hidden}, heads={self.heads})"
+            )
+
+    def to_dict(self) -> dict:
+        out = asdict(self)
+        out["init_dims"] = list(self.init_dims)
+        return out
+
+    @staticmethod
+    def from_dict(data: dict) -> "Arch":
+        data = dict(data)
+        data["init_dims"] = tuple(data["init_dims"])
+        return Arch(**data)
+
+
+def mlp(dims: list[int], norm: str) -> nn.Sequential:
+    """Linear layers; every hidden one followed by [LayerNorm +] ReLU, the last one linear."""
+    layers: list[nn.Module] = []
+    for i in range(len(dims) - 1):
+        layers.append(nn.Linear(dims[i], dims[i + 1]))
+        if i < len(dims) - 2:
+            if norm == "layer":
+                layers.append(nn.LayerNorm(dims[i + 1]))
+            layers.append(nn.ReLU())
+    return nn.Sequential(*layers)
+
+
+def masked_softmax(logits: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+    """Softmax over the last dim among ``mask`` (None: all); all-masked rows give zero weights."""
+    if mask is None:
+        return torch.softmax(logits, dim=-1)
+    return torch.softmax(logits.masked_fill(~mask, NEG), dim=-1) * mask
+
+
+def dense_or(mask: torch.Tensor) -> torch.Tensor | None:
+    """None when every entry is set (one unpadded graph): the ops then skip all masking."""
+    return None if bool(mask.all()) else mask
+
+
+def keep_padding(new: torch.Tensor, old: torch.Tensor, update: torch.Tensor | None) -> torch.Tensor:
+    """``new`` where ``update`` (B, n) holds, else ``old``: padding stays zero, nodes without
+    neighbours stay as they were."""
+    return new if update is None else torch.where(update[..., None], new, old)
+
+
+class IntraAttention(nn.Module):
+    """Multi-head attention within each node set; one module per block, shared by the sets (the
+    node type is part of the features). q/k/v are three 32-32 projections, run as one 32-96."""
+
+    def __init__(self, dim: int, heads: int, norm: str):
+        super().__init__()
+        self.heads = heads
+        self.qkv = nn.Linear(dim, 3 * dim)
+        self.f_node = mlp([2 * dim, 2 * dim, dim], norm)
+
+    def forward(self, x: torch.Tensor, spans: list[tuple[int, int]], keys: list, mask_all) -> torch.Tensor:
+        """``x`` (B, N, D): the sets side by side at ``spans``; per set a (B, 1, 1, n) mask of the
+        keys to attend to (None: all); ``mask_all`` (B, N) real nodes or None (all)."""
+        b, _, d = x.shape
+        h = self.heads
+        qkv = self.qkv(x)
+        messages = []
+        for (lo, hi), key_mask in zip(spans, keys):
+            n = hi - lo
+            # (B, n, 3, H, d/H) -> three (B, H, n, d/H)
+            q, k, v = qkv[:, lo:hi].reshape(b, n, 3, h, d // h).permute(2, 0, 3, 1, 4)
+            out = nn.functional.scaled_dot_product_attention(q, k, v, attn_mask=key_mask)
+            messages.append(out.transpose(1, 2).reshape(b, n, d))
+        message = torch.cat(messages, dim=1) if len(messages) > 1 else messages[0]
+        return keep_padding(x + self.f_node(torch.cat([x, message], dim=-1)), x, mask_all)
+
+
+class DistanceEmbedding(nn.Module):
+    """emb(d) = W2 relu(W1 d + b1) + b2 (1-32-32), one per cross graph, shared by its blocks.
+
+    Only the hidden layer runs on every edge (``hidden``), once per forward; each inter op folds
+    W2 into its own edge projection (``InterAttention.logits``)."""
+
+    def __init__(self, dim: int):
+        super().__init__()
+        self.l1 = nn.Linear(1, dim)
+        self.l2 = nn.Linear(dim, dim)
+
+    def hidden(self, d: torch.Tensor) -> torch.Tensor:
+        return torch.addcmul(self.l1.bias, d[..., None], self.l1.weight[:, 0]).relu_()
+
+
+class InterAttention(nn.Module):
+    """Attention across one bipartite graph (A, B) with geodesic edge inputs.
+
+    f_edge([q_i, k_j, emb(d_ij)]) = w . relu(W [q_i; k_j; emb(d_ij)] + c) + c' (96-32-1), with the
+    first layer applied per part so that no (A x B x 96) concatenation is built. f_edge and the
+    distance embedding run on every edge, so they carry no LayerNorm (it would cost more than the
+    rest of the network on 300 x 100 edges). q/k/v: 32-32 each, run as one 32-96 projection.
+    """
+
+    def __init__(self, dim: int, edge_hidden: int, dist_embed: int, norm: str):
+        super().__init__()
+        self.qkv = nn.Linear(dim, 3 * dim)
+        self.edge_q = nn.Linear(dim, edge_hidden)
+        self.edge_k = nn.Linear(dim, edge_hidden, bias=False)
+        self.edge_d = nn.Linear(dist_embed, edge_hidden, bias=False)
+        self.edge_out = nn.Linear(edge_hidden, 1)
+        self.f_node = mlp([2 * dim, 2 * dim, dim], norm)
+
+    def logits(self, q, k, e_hidden, emb: DistanceEmbedding) -> torch.Tensor:
+        """(B, na, nb) edge logits for receivers with queries ``q`` and senders with keys ``k``."""
+        w = self.edge_d.weight @ emb.l2.weight  # W_d emb(d) = (W_d W2) hidden(d) + W_d b2
+        node_a = self.edge_q(q) + self.edge_d(emb.l2.bias)
+        h = e_hidden @ w.T
+        # In place: these are the largest tensors of the network, and autograd allows it here.
+        h.add_(node_a[:, :, None, :]).add_(self.edge_k(k)[:, None, :, :]).relu_()
+        return h @ self.edge_out.weight[0] + self.edge_out.bias[0]
+
+    def forward(self, xa, xb, e_hidden, emb, pair, upd_a, upd_b=None, both=True, logits_only=False):
+        """New (xa, xb) and the A->B edge logits (B, na, nb).
+
+        ``pair`` (B, na, nb) real edges or None (all); ``upd_a`` / ``upd_b`` (B, n) the nodes that
+        have a neighbour (the others keep their features) or None (all). ``both=False``: only A is
+        updated (from B); ``logits_only``: nothing is.
+        """
+        na = xa.shape[1]
+        d = xa.shape[2]
+        if both or logits_only:
+            q, k, v = self.qkv(torch.cat([xa, xb], dim=1)).split(d, dim=-1)
+            qa, ka, va, qb, kb, vb = q[:, :na], k[:, :na], v[:, :na], q[:, na:], k[:, na:], v[:, na:]
+        else:
+            w, bias = self.qkv.weight, self.qkv.bias
+            qa = nn.functional.linear(xa, w[:d], bias[:d])
+            kb, vb = nn.functional.linear(xb, w[d:], bias[d:]).split(d, dim=-1)
+        logits_ab = self.logits(qa, kb, e_hidden, emb)
+        if logits_only:
+            return xa, xb, logits_ab
+        msg_a = masked_softmax(logits_ab, pair) @ vb
+        if not both:
+            return keep_padding(xa + self.f_node(torch.cat([xa, msg_a], -1)), xa, upd_a), xb, logits_ab
+        pair_t = None if pair is None else pair.transpose(1, 2)
+        msg_b = masked_softmax(self.logits(qb, ka, e_hidden.transpose(1, 2), emb), pair_t) @ va
+        x = torch.cat([xa, xb], dim=1)
+        new = x + self.f_node(torch.cat([x, torch.cat([msg_a, msg_b], dim=1)], -1))
+        new_a = keep_padding(new[:, :na], xa, upd_a)
+        new_b = keep_padding(new[:, na:], xb, upd_b)
+        return new_a, new_b, logits_ab
+
+
+class MGNN(nn.Module):
+    def __init__(self, arch: Arch):
+        super().__init__()
+        self.arch = arch
+        d = arch.hidden
+        in_dim = 2 + (len(SETS) if arch.type_encoding == "onehot" else 1)
+        self.f_init = mlp([in_dim, *arch.init_dims, d], arch.norm)
+        self.intra = nn.ModuleList(IntraAttention(d, arch.heads, arch.norm) for _ in range(arch.blocks))
+
+        def inter():
+            return nn.ModuleList(
+                InterAttention(d, arch.edge_hidden, arch.dist_embed, arch.norm) for _ in range(arch.blocks)
+            )
+
+        self.rf, self.rw, self.fg = inter(), inter(), inter()
+        self.emb_rf = DistanceEmbedding(arch.dist_embed)
+        self.emb_rw = DistanceEmbedding(arch.dist_embed)
+        self.emb_fg = DistanceEmbedding(arch.dist_embed)
+
+    def _inputs(self, batch: GraphBatch, sets: list[str]) -> torch.Tensor:
+        """(B, N, 2 + type) raw node inputs, the sets side by side."""
+        parts = []
+        for s in sets:
+            xy = batch.xy[s]
+            index = SETS.index(s)
+            if self.arch.type_encoding == "onehot":
+                flag = torch.zeros((*xy.shape[:-1], len(SETS)), dtype=xy.dtype)
+                flag[..., index] = 1.0
+            else:
+                flag = torch.full((*xy.shape[:-1], 1), index / (len(SETS) - 1), dtype=xy.dtype)
+            parts.append(torch.cat([xy, flag], dim=-1))
+        return torch.cat(parts, dim=1)
+
+    def forward(self, batch: GraphBatch) -> tuple[dict[str, torch.Tensor], torch.Tensor]:
+        """Final node features per set and the (B, Nr, Nf) robot->frontier affinity logits.
+
+        Robot <-> frontier updates both sets; the history cross graphs pass messages from the
+        history nodes to the robots / frontiers only (history nodes are memory, updated by their
+        own intra op), which halves the cost of the largest graph (frontiers x history goals).
+        """
+        history = self.arch.history
+        full_last = self.arch.affinity == "correlation"
+        use_w = history and batch.xy["w"].shape[1] > 0
+        use_g = history and batch.xy["g"].shape[1] > 0
+        sets = [s for s, on in (("r", True), ("f", True), ("w", use_w), ("g", use_g)) if on]
+        sizes = [batch.xy[s].shape[1] for s in sets]
+        offsets = [0]
+        for n in sizes:
+            offsets.append(offsets[-1] + n)
+        spans = list(zip(offsets[:-1], offsets[1:]))
+        m_all = torch.cat([batch.mask[s] for s in sets], dim=1)
+        mask_all = dense_or(m_all)
+        keys = []
+        for s in sets:
+            m = batch.mask[s]
+            # Padded queries attend to the real keys (their output is dropped); a graph with none
+            # of this set attends to its padding, so that no row is empty (SDPA gives NaN there).
+            keys.append(None if bool(m.all()) else (m | ~m.any(dim=1, keepdim=True))[:, None, None, :])
+
+        feats = self.f_init(self._inputs(batch, sets))
+        x_all = feats if mask_all is None else torch.where(m_all[..., None], feats, torch.zeros_like(feats))
+        x = {s: x_all[:, lo:hi] for s, (lo, hi) in zip(sets, spans)}
+
+        cross = self.arch.blocks > 1 or full_last  # whether any full inter op runs
+        m_rf = dense_or(batch.m_rf)
+        has_r = None if m_rf is None else batch.m_rf.any(dim=2)
+        has_f = None if m_rf is None else batch.m_rf.any(dim=1)
+        h_rf = self.emb_rf.hidden(batch.d_rf)
+        if use_w and cross:
+            h_rw, m_rw = self.emb_rw.hidden(batch.d_rw), dense_or(batch.m_rw)
+            has_rw = None if m_rw is None else batch.m_rw.any(dim=2)
+        if use_g and cross:
+            h_fg, m_fg = self.emb_fg.hidden(batch.d_fg), dense_or(batch.m_fg)
+            has_fg = None if m_fg is None else batch.m_fg.any(dim=2)
+        affinity = None
+        for b in range(self.arch.blocks):
+            x_all = self.intra[b](torch.cat([x[s] for s in sets], dim=1), spans, keys, mask_all)
+            x = {s: x_all[:, lo:hi] for s, (lo, hi) in zip(sets, spans)}
+            rf = self.rf[b]
+            if b == self.arch.blocks - 1 and not full_last:
+                # Nothing after these logits can change the output.
+                _, _, affinity = rf(x["r"], x["f"], h_rf, self.emb_rf, m_rf, None, logits_only=True)
+                break
+            x["r"], x["f"], affinity = rf(x["r"], x["f"], h_rf, self.emb_rf, m_rf, has_r, has_f)
+            if use_w:
+                x["r"], _, _ = self.rw[b](x["r"], x["w"], h_rw, self.emb_rw, m_rw, has_rw, both=False)
+            if use_g:
+                x["f"], _, _ = self.fg[b](x["f"], x["g"], h_fg, self.emb_fg, m_fg, has_fg, both=False)
+        if full_last:
+            affinity = x["r"] @ x["f"].transpose(1, 2) / math.sqrt(self.arch.hidden)
+        return x, affinity
+
+
+def log_sinkhorn(
+    scores: torch.Tensor,
+    pair: torch.Tensor,
+    row_mask: torch.Tensor,
+    col_mask: torch.Tensor,
+    dustbin: torch.Tensor,
+    iters: int,
+) -> torch.Tensor:
+    """(B, n+1, m+1) log assignment with a dustbin row and column (SuperGlue's optimal transport).
+
+    Each real row and column carries mass 1, the dustbin row the number of real columns and the
+    dustbin column the number of real rows; the result is scaled so that real rows / columns sum to
+    1 at convergence. Masked pairs and padding get ``NEG``; padded rows and columns take no part.
+    """
+    b, n, m = scores.shape
+    alpha = dustbin.to(scores.dtype).reshape(1, 1, 1)
+    z = torch.cat(
+        [torch.cat([scores, alpha.expand(b, n, 1)], dim=2), torch.cat([alpha.expand(b, 1, m), alpha.expand(b, 1, 1)], dim=2)],
+        dim=1,
+    )
+    ones = torch.ones(b, 1, dtype=torch.bool)
+    rv = torch.cat([row_mask, ones], dim=1)
+    cv = torch.cat([col_mask, ones], dim=1)
+    valid = rv[:, :, None] & cv[:, None, :]
+    valid[:, :n, :m] &= pair
+    z = z.masked_fill(~valid, NEG)
+
+    nr = row_mask.sum(dim=1).to(scores.dtype)
+    nc = col_mask.sum(dim=1).to(scores.dtype)
+    norm = -torch.log(nr + nc)  # (B,)
+    log_mu = torch.cat([norm[:, None].expand(b, n), (torch.log(nc.clamp(min=1)) + norm)[:, None]], dim=1)
+    log_nu = torch.cat([norm[:, None].expand(b, m), (torch.log(nr.clamp(min=1)) + norm)[:, None]], dim=1)
+    u = torch.zeros_like(log_mu)
+    v = torch.zeros_like(log_nu)
+    for _ in range(iters):
+        u = torch.where(rv, log_mu - torch.logsumexp(z + v[:, None, :], dim=2), torch.zeros_like(u))
+        v = torch.where(cv, log_nu - torch.logsumexp(z + u[:, :, None], dim=1), torch.zeros_like(v))
+    out = z + u[:, :, None] + v[:, None, :] - norm[:, None, None]
+    return out.masked_fill(~valid, NEG)
+
+
+class Actor(nn.Module):
+    """mGNN (or a fixed affinity) + Sinkhorn: the policy over frontier nodes for every robot."""
+
+    def __init__(self, arch: Arch, sinkhorn_iters: int, dustbin_init: float):
+        super().__init__()
+        self.arch = arch
+        self.sinkhorn_iters = int(sinkhorn_iters)
+        self.mgnn = MGNN(arch) if arch.affinity != "geodesic" else None
+        self.dustbin = nn.Parameter(torch.tensor(float(dustbin_init)))
+
+    def affinity(self, batch: GraphBatch) -> torch.Tensor:
+        if self.mgnn is None:
+            return -batch.d_rf
+        return self.mgnn(batch)[1]
+
+    def log_assignment(self, batch: GraphBatch) -> torch.Tensor:
+        """(B, Nr, Nf) log Sinkhorn output, dustbin dropped; ``NEG`` where masked or padded."""
+        scores = self.affinity(batch) * self.arch.sinkhorn_scale
+        full = log_sinkhorn(scores, batch.m_rf, batch.mask["r"], batch.mask["f"], self.dustbin, self.sinkhorn_iters)
+        return full[:, :-1, :-1]
+
+    def row_log_probs(self, batch: GraphBatch, log_p: torch.Tensor | None = None) -> torch.Tensor:
+        """(B, Nr, Nf) each robot's categorical over the frontiers it can reach (its Sinkhorn row,
+        renormalised without the dustbin)."""
+        log_p = self.log_assignment(batch) if log_p is None else log_p
+        return torch.log_softmax(log_p.masked_fill(~batch.m_rf, NEG), dim=-1)
+
+    def evaluate(self, batch: GraphBatch, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Joint log-prob (sum over robots with an action, ``actions`` -1 = none) and entropy (B,)."""
+        logp = self.row_log_probs(batch)
+        acting = actions >= 0
+        chosen = logp.gather(2, actions.clamp(min=0)[..., None]).squeeze(-1)
+        log_prob = (chosen * acting).sum(dim=1)
+        p = logp.exp() * batch.m_rf
+        row_entropy = -(p * logp.masked_fill(~batch.m_rf, 0.0)).sum(dim=2)
+        has_row = batch.m_rf.any(dim=2)
+        entropy = (row_entropy * has_row).sum(dim=1)
+        return log_prob, entropy

@@ -1,0 +1,170 @@
+"""``planner=ncm``: NeuralCoMapping's global planner behind the common planner interface.
+
+Per planning cycle: build the graph of the snapshot (robots, frontier nodes, history robots and
+goals), run the actor (mGNN + Sinkhorn) once, then
+
+- ``sample: false`` (evaluation default): the most probable one-to-one assignment, i.e. the
+  Hungarian solution maximising the summed log Sinkhorn output, when there are at least as many
+  frontier nodes as robots; otherwise every robot takes its row's argmax. Robots never get a node
+  they cannot reach.
+- ``sample: true``: each robot samples a node from its Sinkhorn row (renormalised over the
+  nodes it can reach), with ``ctx.rng``; two robots may pick the same node (the authors' PPO
+  action, log-prob = sum over robots).
+
+Afterwards the robots' cells and the chosen goals join the history (de-duplicated on 40 cm
+cells, kept until ``reset``).
+
+Training: inside ``with training_session(actor) as session:`` every NeuralCoMappingPlanner built
+(e.g. by ``run_episode`` in a rollout worker) uses that in-memory actor instead of a checkpoint,
+always samples, and appends a ``Decision`` (graph, action, log-prob) per plan to
+``session.decisions``, so PPO can re-evaluate the exact inputs later.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from omegaconf import DictConfig
+from scipy.optimize import linear_sum_assignment
+
+from ncm_cli.errors import NcmError
+from ncm_cli.ncm.graph import GraphInput, GraphSettings, History, build_graph, collate
+from ncm_cli.ncm.io import load_actor, resolve_model_path
+from ncm_cli.ncm.model import Actor, Arch
+from ncm_cli.planners.base import PlanningContext
+from ncm_cli.planners.classical import ClassicalPlanner
+
+
+@dataclass
+class Decision:
+    step: int
+    graph: GraphInput
+    action: np.ndarray  # (Nr,) node index per robot, -1 = none
+    log_prob: float
+
+
+@dataclass
+class TrainingSession:
+    actor: Actor
+    decisions: list[Decision] = field(default_factory=list)
+
+
+_SESSION: TrainingSession | None = None
+
+
+@contextlib.contextmanager
+def training_session(actor: Actor):
+    """Planners built inside the block use ``actor``, sample, and record their decisions."""
+    global _SESSION
+    previous = _SESSION
+    _SESSION = TrainingSession(actor)
+    try:
+        yield _SESSION
+    finally:
+        _SESSION = previous
+
+
+def actor_from_cfg(cfg: DictConfig) -> Actor:
+    """A fresh (untrained) actor of the configured architecture."""
+    return Actor(Arch.from_cfg(cfg), int(cfg.sinkhorn_iters), float(cfg.dustbin_init))
+
+
+def sample_rows(row_probs: np.ndarray, reach: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """One node per robot from its categorical row (inverse CDF on ``rng``); -1 without any."""
+    out = np.full(len(row_probs), -1, dtype=np.int64)
+    for i, (p, ok) in enumerate(zip(row_probs, reach)):
+        p = np.where(ok, p, 0.0)
+        if not p.sum() > 0:
+            continue
+        cdf = np.cumsum(p)
+        # The first index whose CDF exceeds the draw has p > 0, so it is reachable.
+        j = int(np.searchsorted(cdf, rng.random() * cdf[-1], side="right"))
+        out[i] = min(j, int(np.flatnonzero(p > 0)[-1]))
+    return out
+
+
+def deterministic_assignment(log_p: np.ndarray, reach: np.ndarray) -> np.ndarray:
+    """Hungarian on the log Sinkhorn output when nodes >= robots, else row argmax; reachable only."""
+    n, m = log_p.shape
+    out = np.full(n, -1, dtype=np.int64)
+    robots = np.flatnonzero(reach.any(axis=1))
+    if len(robots) == 0:
+        return out
+    score = np.where(reach, log_p, -np.inf)
+    if m >= len(robots):
+        finite = score[robots]
+        floor = float(finite[np.isfinite(finite)].min()) if np.isfinite(finite).any() else 0.0
+        # An unreachable pair costs more than any assignment made of reachable ones.
+        big = (abs(floor) + 1.0) * (len(robots) + 1)
+        cost = np.where(np.isfinite(finite), -finite, big)
+        rows, cols = linear_sum_assignment(cost)
+        for r, c in zip(rows, cols):
+            out[robots[r]] = c if reach[robots[r], c] else -1
+    for i in robots[out[robots] < 0]:
+        out[i] = int(np.argmax(score[i]))
+    return out
+
+
+class NeuralCoMappingPlanner(ClassicalPlanner):
+    name = "ncm"
+
+    def __init__(self, cfg: DictConfig, actor: Actor | None = None):
+        """``actor``: use this one (e.g. untrained, for benchmarks) instead of ``cfg.checkpoint``."""
+        super().__init__(cfg)
+        self.settings = GraphSettings.from_cfg(cfg)
+        self.sample = bool(cfg.sample)
+        threads = int(cfg.threads)
+        if threads > 0 and torch.get_num_threads() != threads:
+            torch.set_num_threads(threads)
+        self.session = _SESSION
+        if self.session is not None:
+            self.actor = self.session.actor
+            self.sample = True
+        elif actor is not None:
+            self.actor = actor
+        else:
+            wanted = Arch.from_cfg(cfg)
+            if wanted.affinity == "geodesic":
+                self.actor = actor_from_cfg(cfg)  # nothing learnt: no checkpoint needed
+            else:
+                self.actor = load_actor(
+                    resolve_model_path(cfg.checkpoint), wanted, int(cfg.sinkhorn_iters), float(cfg.dustbin_init)
+                )
+        self.actor.eval()
+        if self.actor.arch.history != self.settings.history:
+            raise NcmError("the actor's history setting differs from planner.history")
+        self.history = History(self.settings.history_cell_m)
+        self.last_log_assignment = np.zeros((0, 0))
+
+    def reset(self, n_robots: int) -> None:
+        super().reset(n_robots)
+        self.history.reset()
+
+    def assign(self, ctx: PlanningContext) -> np.ndarray:
+        graph, _ = build_graph(ctx, self.history, self.settings)
+        idx, log_prob, log_p = self.decide(graph, ctx.rng)
+        self.last_log_assignment = log_p
+        if self.session is not None:
+            self.session.decisions.append(Decision(int(ctx.step), graph, idx.copy(), log_prob))
+        res = ctx.map.geometry.resolution
+        self.history.add_robots(ctx.robot_cells, res)
+        self.history.add_goals(ctx.frontiers.nodes[idx[idx >= 0]], res)
+        return idx
+
+    def decide(self, graph: GraphInput, rng: np.random.Generator) -> tuple[np.ndarray, float, np.ndarray]:
+        """(node index per robot, joint log-prob of that action, (Nr, Nf) log Sinkhorn output)."""
+        with torch.inference_mode():
+            batch = collate([graph])
+            log_p = self.actor.log_assignment(batch)
+            row_logp = self.actor.row_log_probs(batch, log_p)[0].double().numpy()
+        reach = graph.reach_rf
+        if self.sample:
+            idx = sample_rows(np.exp(row_logp), reach, rng)
+        else:
+            idx = deterministic_assignment(log_p[0].double().numpy(), reach)
+        acting = idx >= 0
+        log_prob = float(row_logp[np.flatnonzero(acting), idx[acting]].sum())
+        return idx, log_prob, log_p[0].numpy()

@@ -1,0 +1,94 @@
+"""Training checkpoints: everything needed to continue a run exactly where it stopped.
+
+``checkpoint.pt`` (format ``ncm-train``): actor (arch + weights, the part the planner loads),
+critic, optimiser, numpy and torch RNG states, counters and the composed config as YAML.
+Written atomically (temporary file + os.replace) beside ``model.pt``, the actor alone.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+from omegaconf import DictConfig, OmegaConf
+
+from ncm_cli.errors import NcmError
+from ncm_cli.ncm.io import (
+    CHECKPOINT_FILE,
+    FORMAT_VERSION,
+    MODEL_FILE,
+    TRAIN_FORMAT,
+    atomic_torch_save,
+    load_actor_state,
+    read_payload,
+    save_model,
+)
+from ncm_cli.ncm.model import Actor, Arch
+from ncm_cli.train.critic import Critic
+
+
+def save_checkpoint(run_dir: Path, actor: Actor, critic: Critic, optimizer: torch.optim.Optimizer,
+                    rng: np.random.Generator, counters: dict, cfg: DictConfig) -> Path:
+    path = Path(run_dir) / CHECKPOINT_FILE
+    payload = {
+        "format": TRAIN_FORMAT,
+        "version": FORMAT_VERSION,
+        "arch": actor.arch.to_dict(),
+        "sinkhorn_iters": actor.sinkhorn_iters,
+        "actor": actor.state_dict(),
+        "critic": critic.state_dict(),
+        "optimizer": optimizer.state_dict(),
+        "rng_numpy": rng.bit_generator.state,
+        "rng_torch": torch.get_rng_state(),
+        "counters": dict(counters),
+        "config": OmegaConf.to_yaml(cfg, resolve=True),
+    }
+    atomic_torch_save(payload, path)
+    save_model(actor, Path(run_dir) / MODEL_FILE)
+    return path
+
+
+def read_checkpoint(run_dir: Path) -> dict:
+    """The payload of ``<run_dir>/checkpoint.pt``, checked to be a training checkpoint."""
+    path = Path(run_dir) / CHECKPOINT_FILE
+    if not Path(run_dir).is_dir():
+        raise NcmError(f"resume: {run_dir} is not a folder")
+    if not path.is_file():
+        raise NcmError(f"resume: {run_dir} has no {CHECKPOINT_FILE} (not an ncm train run, or none saved yet)")
+    payload = read_payload(path, "checkpoint")
+    needed = ("arch", "actor", "critic", "optimizer", "rng_numpy", "rng_torch", "counters", "config")
+    if payload.get("format") != TRAIN_FORMAT or any(k not in payload for k in needed):
+        raise NcmError(f"checkpoint {path} is not a complete training checkpoint (a model file cannot be resumed)")
+    return payload
+
+
+def checkpoint_config(payload: dict, path: Path) -> DictConfig:
+    try:
+        cfg = OmegaConf.create(payload["config"])
+    except Exception as exc:
+        raise NcmError(f"checkpoint {path} holds an unreadable config ({type(exc).__name__})") from None
+    if not isinstance(cfg, DictConfig) or "train" not in cfg or "planner" not in cfg:
+        raise NcmError(f"checkpoint {path} holds no training config")
+    return cfg
+
+
+def restore(payload: dict, path: Path, actor: Actor, critic: Critic, optimizer: torch.optim.Optimizer,
+            rng: np.random.Generator) -> dict:
+    """Load the states into the given objects; the counters."""
+    try:
+        saved = Arch.from_dict(payload["arch"])
+    except (TypeError, KeyError, ValueError):
+        raise NcmError(f"checkpoint {path} has an incompatible architecture record") from None
+    if saved != actor.arch:
+        raise NcmError(f"checkpoint {path} does not match its own config's architecture")
+    load_actor_state(actor, payload["actor"], path)
+    try:
+        critic.load_state_dict(payload["critic"])
+        optimizer.load_state_dict(payload["optimizer"])
+        rng.bit_generator.state = payload["rng_numpy"]
+        torch.set_rng_state(payload["rng_torch"])
+    except (RuntimeError, KeyError, TypeError, ValueError) as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise NcmError(f"checkpoint {path} cannot be restored: {first}") from None
+    return dict(payload["counters"])

@@ -1,0 +1,236 @@
+"""PPO (clipped surrogate, CleanRL style), one decision per planning cycle.
+
+The actor is the mGNN + Sinkhorn policy (joint log-prob = sum over robots of the log-prob of
+each robot's sampled frontier node), the critic the privileged map CNN. Reading order:
+``RolloutBatch.from_episodes`` (values + GAE per episode) -> ``ppo_update`` (epochs x
+mini-batches of the clipped losses in ``ppo_losses``).
+
+Graphs differ in size, so a mini-batch is evaluated in chunks of similar-sized graphs padded
+together (``chunk_elements`` bounds the padded size of one chunk); the chunks' gradients add
+up to the mini-batch gradient exactly, since every loss term is a sum over decisions divided by
+the mini-batch size.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from omegaconf import DictConfig
+
+from ncm_cli.ncm.graph import GraphInput, collate
+from ncm_cli.ncm.model import Actor
+from ncm_cli.train.critic import Critic
+from ncm_cli.train.rollout import EpisodeRollout
+
+
+@dataclass(frozen=True)
+class PPOSettings:
+    epochs: int
+    minibatches: int
+    gamma: float
+    gae_lambda: float
+    clip: float
+    clip_value: bool
+    ent_coef: float
+    vf_coef: float
+    max_grad_norm: float
+    norm_adv: bool
+    target_kl: float | None
+    chunk_elements: int
+
+    @staticmethod
+    def from_cfg(t: DictConfig) -> "PPOSettings":
+        return PPOSettings(
+            epochs=int(t.epochs),
+            minibatches=int(t.minibatches),
+            gamma=float(t.gamma),
+            gae_lambda=float(t.gae_lambda),
+            clip=float(t.clip),
+            clip_value=bool(t.clip_value),
+            ent_coef=float(t.ent_coef),
+            vf_coef=float(t.vf_coef),
+            max_grad_norm=float(t.max_grad_norm),
+            norm_adv=bool(t.norm_adv),
+            target_kl=None if t.target_kl is None else float(t.target_kl),
+            chunk_elements=int(t.chunk_elements),
+        )
+
+
+def gae(rewards: np.ndarray, values: np.ndarray, bootstrap: float, gamma: float, lam: float) -> np.ndarray:
+    """Generalised advantage estimates of one episode (``bootstrap``: value after the last step)."""
+    adv = np.zeros(len(rewards), dtype=np.float64)
+    last = 0.0
+    next_value = bootstrap
+    for t in range(len(rewards) - 1, -1, -1):
+        delta = rewards[t] + gamma * next_value - values[t]
+        last = delta + gamma * lam * last
+        adv[t] = last
+        next_value = values[t]
+    return adv
+
+
+@dataclass
+class RolloutBatch:
+    graphs: list[GraphInput]
+    actions: list[np.ndarray]
+    log_probs: torch.Tensor  # (n,) old joint log-probs
+    maps: torch.Tensor  # (n, C, S, S) uint8
+    scalars: torch.Tensor  # (n, F)
+    values: torch.Tensor  # (n,) old values
+    advantages: torch.Tensor
+    returns: torch.Tensor
+
+    def __len__(self) -> int:
+        return len(self.graphs)
+
+    @staticmethod
+    def from_episodes(episodes: list[EpisodeRollout], critic: Critic, gamma: float, lam: float) -> "RolloutBatch":
+        graphs, actions, logps, maps, scalars, values, advs = [], [], [], [], [], [], []
+        with torch.no_grad():
+            for ep in episodes:
+                if ep.decisions == 0:
+                    continue
+                obs_maps = torch.from_numpy(np.concatenate([ep.maps, ep.final_map[None]]))
+                obs_scalars = torch.from_numpy(np.concatenate([ep.scalars, ep.final_scalars[None]]))
+                v = critic(obs_maps, obs_scalars).double().numpy()
+                bootstrap = 0.0 if ep.terminal else float(v[-1])
+                advs.append(gae(ep.rewards, v[:-1], bootstrap, gamma, lam))
+                values.append(v[:-1])
+                graphs += ep.graphs
+                actions += ep.actions
+                logps.append(ep.log_probs)
+                maps.append(ep.maps)
+                scalars.append(ep.scalars)
+        adv = np.concatenate(advs) if advs else np.zeros(0)
+        val = np.concatenate(values) if values else np.zeros(0)
+        return RolloutBatch(
+            graphs=graphs,
+            actions=actions,
+            log_probs=torch.from_numpy(np.concatenate(logps) if logps else np.zeros(0)).float(),
+            maps=torch.from_numpy(np.concatenate(maps)) if maps else torch.zeros(0, dtype=torch.uint8),
+            scalars=torch.from_numpy(np.concatenate(scalars)) if scalars else torch.zeros(0),
+            values=torch.from_numpy(val).float(),
+            advantages=torch.from_numpy(adv).float(),
+            returns=torch.from_numpy(adv + val).float(),
+        )
+
+
+def graph_cost(g: GraphInput, heads: int, edge_hidden: int) -> int:
+    """Roughly the largest activation count of one graph (frontier attention, edge MLPs)."""
+    nr, nf, nw, ng = g.sizes()
+    return nf * nf * heads + (nf * ng + nr * nf + nr * nw) * edge_hidden + 1
+
+
+def chunks(indices: np.ndarray, costs: np.ndarray, budget: int) -> list[np.ndarray]:
+    """Split ``indices`` into groups of similar cost whose padded size stays under ``budget``."""
+    order = indices[np.argsort(-costs[indices], kind="stable")]
+    out, current, top = [], [], 0
+    for i in order:
+        if current and top * (len(current) + 1) > budget:
+            out.append(np.array(current))
+            current = []
+        if not current:
+            top = int(costs[i])
+        current.append(int(i))
+    if current:
+        out.append(np.array(current))
+    return out
+
+
+def padded_actions(actions: list[np.ndarray]) -> torch.Tensor:
+    n = max(len(a) for a in actions)
+    out = np.full((len(actions), n), -1, dtype=np.int64)
+    for b, a in enumerate(actions):
+        out[b, : len(a)] = a
+    return torch.from_numpy(out)
+
+
+def ppo_losses(actor: Actor, critic: Critic, data: RolloutBatch, idx: np.ndarray, adv: torch.Tensor,
+               s: PPOSettings, denom: int) -> tuple[torch.Tensor, dict]:
+    """Loss of the decisions ``idx`` (summed, divided by ``denom``) and their statistics (sums)."""
+    batch = collate([data.graphs[i] for i in idx])
+    new_logp, entropy = actor.evaluate(batch, padded_actions([data.actions[i] for i in idx]))
+    t = torch.from_numpy(idx)
+    logratio = new_logp - data.log_probs[t]
+    ratio = logratio.exp()
+    pg = torch.max(-adv * ratio, -adv * ratio.clamp(1.0 - s.clip, 1.0 + s.clip))
+    value = critic(data.maps[t], data.scalars[t])
+    ret = data.returns[t]
+    v_loss = (value - ret) ** 2
+    if s.clip_value:
+        old = data.values[t]
+        clipped = old + (value - old).clamp(-s.clip, s.clip)
+        v_loss = torch.max(v_loss, (clipped - ret) ** 2)
+    v_loss = 0.5 * v_loss
+    loss = (pg.sum() - s.ent_coef * entropy.sum() + s.vf_coef * v_loss.sum()) / denom
+    with torch.no_grad():
+        stats = {
+            "pg_loss": float(pg.sum()),
+            "v_loss": float(v_loss.sum()),
+            "entropy": float(entropy.sum()),
+            "approx_kl": float(((ratio - 1.0) - logratio).sum()),
+            "clipfrac": float(((ratio - 1.0).abs() > s.clip).float().sum()),
+        }
+    return loss, stats
+
+
+def minibatch_advantages(data: RolloutBatch, mb: np.ndarray, s: PPOSettings) -> torch.Tensor:
+    adv = data.advantages[torch.from_numpy(mb)]
+    if s.norm_adv and len(mb) > 1:
+        adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+    return adv
+
+
+def clipped_objective(actor: Actor, critic: Critic, data: RolloutBatch, s: PPOSettings) -> float:
+    """The full-batch loss that PPO minimises (advantages normalised over the batch), no grad."""
+    idx = np.arange(len(data))
+    adv = minibatch_advantages(data, idx, s)
+    with torch.no_grad():
+        loss, _ = ppo_losses(actor, critic, data, idx, adv, s, len(idx))
+    return float(loss)
+
+
+def ppo_update(actor: Actor, critic: Critic, optimizer: torch.optim.Optimizer, data: RolloutBatch,
+               s: PPOSettings, rng: np.random.Generator) -> dict:
+    """``epochs`` passes over ``minibatches`` shuffled mini-batches; the mean statistics."""
+    n = len(data)
+    if n == 0:
+        return {}
+    heads = actor.arch.heads
+    costs = np.array([graph_cost(g, heads, actor.arch.edge_hidden) for g in data.graphs], dtype=np.int64)
+    params = [p for group in optimizer.param_groups for p in group["params"]]
+    n_mb = max(1, min(s.minibatches, n))
+    totals: dict[str, float] = {}
+    seen = 0
+    grad_norms = []
+    actor.train()
+    critic.train()
+    for _ in range(s.epochs):
+        epoch_kl, epoch_n = 0.0, 0
+        for mb in np.array_split(rng.permutation(n), n_mb):
+            adv_mb = minibatch_advantages(data, mb, s)
+            position = {int(i): k for k, i in enumerate(mb)}
+            optimizer.zero_grad(set_to_none=True)
+            for chunk in chunks(mb, costs, s.chunk_elements):
+                adv = adv_mb[torch.tensor([position[int(i)] for i in chunk])]
+                loss, stats = ppo_losses(actor, critic, data, chunk, adv, s, len(mb))
+                loss.backward()
+                for key, value in stats.items():
+                    totals[key] = totals.get(key, 0.0) + value
+                seen += len(chunk)
+                epoch_kl += stats["approx_kl"]
+                epoch_n += len(chunk)
+            grad_norms.append(float(torch.nn.utils.clip_grad_norm_(params, s.max_grad_norm)))
+            optimizer.step()
+        if s.target_kl is not None and epoch_kl / max(1, epoch_n) > s.target_kl:
+            break
+    actor.eval()
+    critic.eval()
+    out = {key: value / max(1, seen) for key, value in totals.items()}
+    out["grad_norm"] = float(np.mean(grad_norms)) if grad_norms else 0.0
+    y = data.returns.numpy()
+    var = float(np.var(y))
+    out["explained_var"] = float(1.0 - np.var(y - data.values.numpy()) / var) if var > 0 else float("nan")
+    return out

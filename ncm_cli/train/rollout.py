@@ -1,0 +1,206 @@
+"""Rollouts: whole episodes with ``run_episode``, the learned planner sampling and recording.
+
+A worker gets the current actor weights, runs one episode inside a ``training_session`` (so
+the ``planner=ncm`` that ``run_episode`` builds uses those weights, samples, and records each
+decision's graph, action and log-prob) and returns an ``EpisodeRollout``: per decision the
+critic's observation and the reward of the planning cycle it started,
+
+    r_k = reward_step * (steps in the cycle) + reward_area * (new ground-truth open m2 in it),
+
+one decision per planning cycle. The observer rebuilds the ground-truth open mask exactly as the
+loop does (``ground_truth_open`` from the start poses, resampled to the map grid), so that its
+coverage equals the loop's and the critic can see the ground truth.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import time
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from omegaconf import OmegaConf
+
+from ncm_cli.ncm.graph import GraphInput
+from ncm_cli.ncm.model import Actor, Arch
+from ncm_cli.train.critic import critic_obs
+
+
+@dataclass
+class EpisodeRollout:
+    scene: str
+    seed: int
+    graphs: list[GraphInput]
+    actions: list[np.ndarray]  # (Nr,) per decision, -1 = no goal
+    log_probs: np.ndarray  # (K,) float64, at sampling time
+    maps: np.ndarray  # (K, C, S, S) uint8 critic maps at each decision
+    scalars: np.ndarray  # (K, F) float32
+    rewards: np.ndarray  # (K,) float64
+    final_map: np.ndarray  # (C, S, S): the state after the last cycle (bootstrap when truncated)
+    final_scalars: np.ndarray
+    terminal: bool  # the map was completed (no bootstrap)
+    result: dict  # EpisodeResult.row()
+    wall_s: float
+
+    @property
+    def decisions(self) -> int:
+        return len(self.graphs)
+
+
+class RolloutObserver:
+    """EpisodeObserver hooks: the map, poses and coverage at every decision and at the end."""
+
+    def __init__(self, size: int):
+        self.size = size
+        self.steps: list[int] = []
+        self.coverage_at: list[float] = []
+        self.maps: list[np.ndarray] = []
+        self.scalars: list[np.ndarray] = []
+
+    def _cells(self, poses: np.ndarray) -> np.ndarray:
+        return self.geometry.world_to_cell(np.asarray(poses)[:, :2])
+
+    def on_reset(self, scene, cfg, obs, occ) -> None:
+        from ncm_cli.episode import resample_mask
+        from ncm_cli.scene import ground_truth_open
+
+        self.geometry = occ.geometry
+        self.truth = resample_mask(ground_truth_open(scene, obs.poses), scene.geometry, occ.geometry)
+        self.truth_cells = max(1, int(self.truth.sum()))
+        self.area_m2 = self.truth_cells * occ.geometry.resolution**2
+        self._snapshot(occ, obs.poses, 0)
+
+    def _snapshot(self, occ, poses, step) -> None:
+        self.occ, self.poses, self.step = occ, poses, step
+        self.coverage = float((occ.open & self.truth).sum()) / self.truth_cells
+
+    def on_step(self, step, obs, occ, waypoints, metrics) -> None:
+        self._snapshot(occ, obs.poses, step)
+
+    def on_plan(self, step, frontiers, assignment) -> None:
+        maps, scalars = critic_obs(self.occ, self.truth, self._cells(self.poses), self.size)
+        self.steps.append(int(step))
+        self.coverage_at.append(self.coverage)
+        self.maps.append(maps)
+        self.scalars.append(scalars)
+
+    def on_end(self, result, occ, frontiers) -> None:
+        self._snapshot(occ, self.poses, int(result.steps))
+        self.final = critic_obs(occ, self.truth, self._cells(self.poses), self.size)
+
+
+def cycle_rewards(steps: list[int], coverage: list[float], final_step: int, final_coverage: float,
+                  area_m2: float, reward_step: float, reward_area: float) -> np.ndarray:
+    """Reward of each planning cycle (from one decision to the next, the last one to the end)."""
+    s = np.array([*steps, final_step], dtype=np.float64)
+    c = np.array([*coverage, final_coverage], dtype=np.float64)
+    return reward_step * np.diff(s) + reward_area * np.diff(c) * area_m2
+
+
+# One actor per worker process, rebuilt only when the architecture changes.
+_WORKER_ACTOR: tuple[dict, Actor] | None = None
+
+
+def _worker_init() -> None:
+    torch.set_num_threads(1)
+
+
+def _actor_for(payload: dict) -> Actor:
+    global _WORKER_ACTOR
+    if _WORKER_ACTOR is None or _WORKER_ACTOR[0] != payload["arch"]:
+        actor = Actor(Arch.from_dict(payload["arch"]), payload["sinkhorn_iters"], 0.0)
+        _WORKER_ACTOR = (payload["arch"], actor)
+    actor = _WORKER_ACTOR[1]
+    actor.load_state_dict(payload["actor"])
+    actor.eval()
+    return actor
+
+
+def rollout_episode(cfg_container: dict, actor_payload: dict, scene: str, seed: int) -> EpisodeRollout:
+    """One whole episode with the sampling policy (runs in a worker process or in-process)."""
+    from ncm_cli.episode import run_episode
+    from ncm_cli.ncm.planner import training_session
+
+    t0 = time.perf_counter()
+    cfg = OmegaConf.create(cfg_container)
+    tcfg = cfg.train
+    actor = _actor_for(actor_payload)
+    observer = RolloutObserver(int(tcfg.critic_size))
+    with training_session(actor) as session:
+        result = run_episode(cfg, scene, int(seed), observer)
+    decisions = session.decisions
+    if len(decisions) != len(observer.steps) or any(d.step != s for d, s in zip(decisions, observer.steps)):
+        raise RuntimeError(
+            f"planner decisions ({len(decisions)}) and the loop's on_plan calls ({len(observer.steps)}) disagree"
+        )
+    rewards = cycle_rewards(
+        observer.steps, observer.coverage_at, int(result.steps), observer.coverage,
+        observer.area_m2, float(tcfg.reward_step), float(tcfg.reward_area),
+    )
+    k = len(decisions)
+    size = int(tcfg.critic_size)
+    final_map, final_scalars = observer.final
+    return EpisodeRollout(
+        scene=scene,
+        seed=int(seed),
+        graphs=[d.graph for d in decisions],
+        actions=[d.action for d in decisions],
+        log_probs=np.array([d.log_prob for d in decisions], dtype=np.float64),
+        maps=np.stack(observer.maps) if k else np.zeros((0, final_map.shape[0], size, size), np.uint8),
+        scalars=np.stack(observer.scalars) if k else np.zeros((0, final_scalars.shape[0]), np.float32),
+        rewards=rewards,
+        final_map=final_map,
+        final_scalars=final_scalars,
+        terminal=result.done_reason == "complete",
+        result=result.row(),
+        wall_s=time.perf_counter() - t0,
+    )
+
+
+class RolloutPool:
+    """``workers`` spawned processes (one thread each) kept for the whole run; 1 = in-process."""
+
+    def __init__(self, workers: int):
+        self.workers = max(1, int(workers))
+        self._pool = None
+        if self.workers > 1:
+            context = multiprocessing.get_context("spawn")
+            self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=context, initializer=_worker_init)
+
+    def run(self, cfg_container: dict, actor_payload: dict, jobs: list[tuple[str, int]], on_done=None) -> list[EpisodeRollout]:
+        """Episodes for ``jobs`` [(scene, seed)], in job order; ``on_done(rollout)`` as each ends."""
+        if self._pool is None:
+            threads = torch.get_num_threads()
+            out = []
+            try:
+                torch.set_num_threads(1)
+                for scene, seed in jobs:
+                    out.append(rollout_episode(cfg_container, actor_payload, scene, seed))
+                    if on_done is not None:
+                        on_done(out[-1])
+            finally:
+                torch.set_num_threads(threads)
+            return out
+        futures = {self._pool.submit(rollout_episode, cfg_container, actor_payload, s, seed): i
+                   for i, (s, seed) in enumerate(jobs)}
+        results: list[EpisodeRollout | None] = [None] * len(jobs)
+        pending = set(futures)
+        while pending:
+            done, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for future in done:
+                results[futures[future]] = future.result()
+                if on_done is not None:
+                    on_done(results[futures[future]])
+        return results  # type: ignore[return-value]
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool = None
+
+
+def default_workers() -> int:
+    return max(1, os.cpu_count() or 1)

@@ -1,0 +1,283 @@
+"""``ncm train``: rollouts in parallel workers -> PPO update -> metrics.csv / checkpoint, repeated.
+
+Run directory (``out=`` or runs/train/<time>/): ``config.yaml`` (the composed config),
+``metrics.csv`` (one row per update), ``checkpoint.pt`` (everything to resume) and ``model.pt``
+(the actor, for ``planner.checkpoint=``). ``resume=<run dir>`` reloads the checkpoint and the
+config stored in it (plus any ``key=value`` overrides given again, e.g. ``train.updates=2000``),
+drops metric rows newer than the checkpoint, and continues the update counter.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from omegaconf import DictConfig, OmegaConf
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+
+from ncm_cli.config import to_yaml
+from ncm_cli.errors import NcmError
+from ncm_cli.experiments import runio
+from ncm_cli.ncm.io import CHECKPOINT_FILE, load_actor, model_payload, resolve_model_path
+from ncm_cli.ncm.planner import actor_from_cfg
+from ncm_cli.train.checkpoint import checkpoint_config, read_checkpoint, restore, save_checkpoint
+from ncm_cli.train.critic import Critic
+from ncm_cli.train.ppo import PPOSettings, RolloutBatch, ppo_update
+from ncm_cli.train.rollout import RolloutPool, default_workers
+
+METRICS_FILE = "metrics.csv"
+METRIC_COLUMNS = [
+    "update", "env_steps", "episodes", "decisions", "rollout_s", "update_s", "steps_per_s",
+    "reward_mean", "return_mean", "coverage_mean", "episode_steps_mean", "complete_frac",
+    "pg_loss", "v_loss", "entropy", "approx_kl", "clipfrac", "explained_var", "grad_norm", "wall_s",
+]
+
+
+def _root_has_train_group() -> bool:
+    """Whether conf/config.yaml's defaults list already selects a `train` option."""
+    import yaml
+
+    from ncm_cli.config import config_dir
+
+    root = yaml.safe_load((config_dir() / "config.yaml").read_text(encoding="utf-8")) or {}
+    for item in root.get("defaults", []):
+        if isinstance(item, dict) and "train" in item:
+            return True
+    return False
+
+
+def train_overrides(user: list[str]) -> list[str]:
+    """The overrides ``ncm train`` composes: the learned planner, the grid simulator and the train
+    group (``+train=default`` until the root config lists it) first, so that the user's own
+    choices win."""
+    user = list(user)
+    given = {o.split("=", 1)[0].lstrip("+~") for o in user}
+    base = ["planner=ncm", "sim=grid", "train=default" if _root_has_train_group() else "+train=default"]
+    return [o for o in base if o.split("=", 1)[0].lstrip("+") not in given] + user
+
+
+def check_training_scenes(spec: str, cfg: DictConfig) -> list[str]:
+    """The scene specs of ``train.scenes``; NcmError for any under a ``shared/scenes`` folder
+    (the evaluation maps must never be trained on)."""
+    from ncm_cli.scene import resolve_scene_set
+
+    def forbidden(item: str) -> bool:
+        if item.startswith("procedural:"):
+            return False
+        parts = Path(item).expanduser().resolve().parts
+        return any(a == "shared" and b == "scenes" for a, b in zip(parts, parts[1:]))
+
+    for item in [spec, *[s.strip() for s in spec.split(",")]]:
+        if item and forbidden(item):
+            raise NcmError(f"train.scenes={spec!r} points into a shared/scenes folder: those maps are for evaluation only")
+    specs = resolve_scene_set(spec, cfg)
+    bad = [s for s in specs if forbidden(s)]
+    if bad:
+        raise NcmError(f"train.scenes resolves to evaluation maps under shared/scenes (e.g. {bad[0]}); refusing to train on them")
+    return specs
+
+
+def validate(cfg: DictConfig) -> None:
+    if "train" not in cfg:
+        raise NcmError("no `train` config group: compose with +train=default")
+    if cfg.planner.get("name") != "ncm":
+        raise NcmError(f"ncm train trains the learned planner: use planner=ncm (got planner={cfg.planner.get('name')})")
+    if str(cfg.planner.affinity) == "geodesic":
+        raise NcmError("planner.affinity=geodesic has nothing to learn; train neural or correlation")
+    t = cfg.train
+    for key in ("episodes_per_update", "updates", "save_every", "epochs", "minibatches", "critic_size"):
+        if int(t[key]) < 1:
+            raise NcmError(f"train.{key} must be >= 1, got {t[key]}")
+    if t.workers is not None and int(t.workers) < 1:
+        raise NcmError(f"train.workers must be >= 1 or null, got {t.workers}")
+
+
+class Trainer:
+    def __init__(self, cfg: DictConfig, run_dir: Path, resume_payload: dict | None = None):
+        validate(cfg)
+        self.cfg = cfg
+        self.t = cfg.train
+        self.run_dir = Path(run_dir)
+        self.specs = check_training_scenes(str(self.t.scenes), cfg)
+        self.settings = PPOSettings.from_cfg(self.t)
+        torch.manual_seed(int(cfg.seed))
+        self.rng = np.random.default_rng(int(cfg.seed))
+        if self.t.init is not None and resume_payload is None:
+            pc = cfg.planner
+            from ncm_cli.ncm.model import Arch
+
+            self.actor = load_actor(resolve_model_path(self.t.init), Arch.from_cfg(pc), int(pc.sinkhorn_iters), float(pc.dustbin_init))
+        else:
+            self.actor = actor_from_cfg(cfg.planner)
+        self.actor.eval()
+        self.critic = Critic.from_cfg(self.t)
+        self.optimizer = torch.optim.Adam(
+            [
+                {"params": list(self.actor.parameters()), "lr": float(self.t.lr_actor)},
+                {"params": list(self.critic.parameters()), "lr": float(self.t.lr_critic)},
+            ],
+            eps=float(self.t.adam_eps),
+            foreach=True,  # one kernel per step instead of one per parameter tensor
+        )
+        self.counters = {"update": 0, "env_steps": 0, "episodes": 0, "wall_s": 0.0}
+        if resume_payload is not None:
+            self.counters.update(
+                restore(resume_payload, self.run_dir / CHECKPOINT_FILE, self.actor, self.critic, self.optimizer, self.rng)
+            )
+        self.rows = self._load_metrics() if resume_payload is not None else []
+        self.workers = int(self.t.workers) if self.t.workers is not None else default_workers()
+        self.workers = max(1, min(self.workers, int(self.t.episodes_per_update)))
+
+    def _load_metrics(self) -> list[dict]:
+        path = self.run_dir / METRICS_FILE
+        if not path.is_file():
+            return []
+        rows = runio.read_csv(path)
+        # Rows written after the last checkpoint belong to updates that will run again.
+        return [r for r in rows if r.get("update", "").isdigit() and int(r["update"]) <= self.counters["update"]]
+
+    def _jobs(self) -> list[tuple[str, int]]:
+        n = int(self.t.episodes_per_update)
+        scenes = self.rng.integers(len(self.specs), size=n)
+        seeds = self.rng.integers(0, 2**31 - 1, size=n)
+        return [(self.specs[int(i)], int(s)) for i, s in zip(scenes, seeds)]
+
+    def run(self) -> Path:
+        console = Console(stderr=True)
+        total = int(self.t.updates)
+        start = int(self.counters["update"])
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        runio.atomic_write_text(self.run_dir / "config.yaml", to_yaml(self.cfg))
+        console.print(
+            f"[bold]ncm train[/]: updates {start + 1}..{total}, {self.t.episodes_per_update} episodes/update on "
+            f"{self.workers} worker(s), {len(self.specs)} training scene(s), {self.cfg.robots} robots, "
+            f"sim={self.cfg.sim.name} -> {self.run_dir}"
+        )
+        if start >= total:
+            console.print(f"nothing to do: {start} of {total} updates already done (raise train.updates)")
+            return self.run_dir
+        cfg_container = OmegaConf.to_container(self.cfg, resolve=True)
+        pool = RolloutPool(self.workers)
+        progress = Progress(
+            TextColumn("[progress.description]{task.description}"), BarColumn(), MofNCompleteColumn(),
+            TimeElapsedColumn(), TextColumn("eta"), TimeRemainingColumn(), TextColumn("{task.fields[info]}"),
+            console=console, transient=False,
+        )
+        try:
+            with progress:
+                updates_task = progress.add_task("updates", total=total, completed=start, info="")
+                episodes_task = progress.add_task("  episodes", total=int(self.t.episodes_per_update), info="")
+                for update in range(start + 1, total + 1):
+                    row = self._one_update(update, pool, cfg_container, progress, episodes_task)
+                    progress.update(updates_task, advance=1, info=_short(row))
+                    if update % int(self.t.save_every) == 0 or update == total:
+                        save_checkpoint(self.run_dir, self.actor, self.critic, self.optimizer, self.rng,
+                                        self.counters, self.cfg)
+                    progress.console.print(_line(row))
+        except KeyboardInterrupt:
+            console.print(
+                f"interrupted after update {self.counters['update']}; continue with "
+                f"`ncm train resume={self.run_dir}` (from the last checkpoint)"
+            )
+            raise
+        finally:
+            pool.close()
+        console.print(f"wrote {self.run_dir / METRICS_FILE}, {self.run_dir / CHECKPOINT_FILE}, {self.run_dir / 'model.pt'}")
+        return self.run_dir
+
+    def _one_update(self, update: int, pool: RolloutPool, cfg_container: dict, progress, episodes_task) -> dict:
+        t0 = time.perf_counter()
+        progress.reset(episodes_task, total=int(self.t.episodes_per_update))
+        payload = model_payload(self.actor)
+
+        def done(ep):
+            progress.update(episodes_task, advance=1, info=f"last: {ep.result['steps']} steps, cov {ep.result['coverage']:.2f}")
+
+        episodes = pool.run(cfg_container, payload, self._jobs(), on_done=done)
+        t1 = time.perf_counter()
+        threads = self.t.learner_threads
+        torch.set_num_threads(int(threads) if threads is not None else max(1, default_workers() // 2))
+        data = RolloutBatch.from_episodes(episodes, self.critic, self.settings.gamma, self.settings.gae_lambda)
+        stats = ppo_update(self.actor, self.critic, self.optimizer, data, self.settings, self.rng)
+        t2 = time.perf_counter()
+        steps = int(sum(ep.result["steps"] for ep in episodes))
+        self.counters["update"] = update
+        self.counters["env_steps"] += steps
+        self.counters["episodes"] += len(episodes)
+        self.counters["wall_s"] += t2 - t0
+        row = {
+            "update": update,
+            "env_steps": self.counters["env_steps"],
+            "episodes": self.counters["episodes"],
+            "decisions": len(data),
+            "rollout_s": round(t1 - t0, 3),
+            "update_s": round(t2 - t1, 3),
+            "steps_per_s": round(steps / max(t1 - t0, 1e-9), 2),
+            "reward_mean": _mean([r for ep in episodes for r in ep.rewards]),
+            "return_mean": _mean([float(ep.rewards.sum()) for ep in episodes]),
+            "coverage_mean": _mean([ep.result["coverage"] for ep in episodes]),
+            "episode_steps_mean": _mean([ep.result["steps"] for ep in episodes]),
+            "complete_frac": _mean([float(ep.terminal) for ep in episodes]),
+            **{k: _round(v) for k, v in stats.items()},
+            "wall_s": round(self.counters["wall_s"], 3),
+        }
+        self.rows.append(row)
+        runio.write_csv(self.run_dir / METRICS_FILE, self.rows, METRIC_COLUMNS)
+        return row
+
+
+def _mean(values) -> float:
+    values = list(values)
+    return round(float(np.mean(values)), 5) if values else float("nan")
+
+
+def _round(value: float) -> float:
+    return round(float(value), 6) if math.isfinite(value) else value
+
+
+def _short(row: dict) -> str:
+    return f"return {row['return_mean']:.2f}  cov {row['coverage_mean']:.3f}  {row['steps_per_s']:.0f} steps/s"
+
+
+def _line(row: dict) -> str:
+    keys = [
+        ("update", "upd"), ("env_steps", "steps"), ("steps_per_s", "steps/s"), ("return_mean", "return"),
+        ("reward_mean", "reward"), ("coverage_mean", "cov"), ("episode_steps_mean", "ep_len"),
+        ("pg_loss", "pg"), ("v_loss", "v"), ("entropy", "ent"), ("approx_kl", "kl"), ("rollout_s", "roll_s"),
+        ("update_s", "upd_s"),
+    ]
+    parts = []
+    for key, label in keys:
+        value = row.get(key)
+        if isinstance(value, float):
+            parts.append(f"{label} {value:.4g}")
+        elif value is not None:
+            parts.append(f"{label} {value}")
+    return "  ".join(parts)
+
+
+def train_cli(cfg: DictConfig | None, resume_dir: Path | None = None, overrides: list[str] | None = None) -> Path:
+    """Train (``cfg``: composed with ``train_overrides``) or resume ``resume_dir`` (its stored
+    config + ``overrides``, plain ``key=value`` only). Returns the run directory."""
+    if resume_dir is not None:
+        resume_dir = Path(resume_dir)
+        payload = read_checkpoint(resume_dir)
+        stored = checkpoint_config(payload, resume_dir / CHECKPOINT_FILE)
+        plain = [o for o in (overrides or []) if "=" in o and not o.startswith(("resume=", "out=", "+", "~"))]
+        OmegaConf.set_struct(stored, True)  # a misspelt key is an error, not a new key
+        if plain:
+            try:
+                stored = OmegaConf.merge(stored, OmegaConf.from_dotlist(plain))
+            except Exception as exc:
+                raise NcmError(f"resume: cannot apply overrides {' '.join(plain)!r} ({type(exc).__name__})") from None
+        return Trainer(stored, resume_dir, payload).run()
+    if cfg is None:
+        raise NcmError("train_cli needs a config or a run dir to resume")
+    run_dir = Path(cfg.out) if cfg.get("out") else runio.default_run_dir("train")
+    if (run_dir / CHECKPOINT_FILE).exists():
+        raise NcmError(f"{run_dir} already holds a training run; continue it with `ncm train resume={run_dir}`")
+    return Trainer(cfg, run_dir).run()

@@ -1,0 +1,391 @@
+"""NeuralCoMapping planner: the mGNN, the Sinkhorn layer, the planner and model files,
+on synthetic graphs and hand-built map snapshots (10 cm cells, origin 0)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from ncm_cli.config import compose
+from ncm_cli.errors import NcmError
+from ncm_cli.geodesic import GeodesicOracle, GeodesicSettings
+from ncm_cli.ncm import io as ncm_io
+from ncm_cli.ncm.graph import GraphInput, GraphSettings, History, build_graph, collate, frontier_goal_metres
+from ncm_cli.ncm.model import log_sinkhorn
+from ncm_cli.ncm.planner import (
+    NeuralCoMappingPlanner,
+    actor_from_cfg,
+    deterministic_assignment,
+    sample_rows,
+    training_session,
+)
+from ncm_cli.planners import PlanningContext, make_planner
+from ncm_cli.types import Assignment, FrontierSet, GridGeometry, OccupancyMap
+
+RES = 0.1
+
+
+@pytest.fixture(scope="module")
+def base_cfg():
+    return compose(["planner=ncm"])
+
+
+def planner_cfg(base_cfg, **overrides):
+    cfg = base_cfg.planner.copy()
+    for key, value in overrides.items():
+        cfg[key] = value
+    return cfg
+
+
+def actor(base_cfg, seed=0, **overrides):
+    torch.manual_seed(seed)
+    return actor_from_cfg(planner_cfg(base_cfg, **overrides))
+
+
+def random_graph(rng, nr, nf, nw, ng, unreachable=0.2) -> GraphInput:
+    def xy(n):
+        return rng.uniform(-1, 1, (n, 2)).astype(np.float32)
+
+    reach = rng.random((nr, nf)) > unreachable
+    reach[np.arange(nr), rng.integers(nf, size=nr)] = True  # every robot reaches something
+    return GraphInput(
+        xy(nr), xy(nf), xy(nw), xy(ng),
+        rng.uniform(0, 3, (nr, nf)).astype(np.float32), reach,
+        rng.uniform(0, 3, (nr, nw)).astype(np.float32), rng.uniform(0, 3, (nf, ng)).astype(np.float32),
+    )
+
+
+# --------------------------------------------------------------------------- model
+
+
+@pytest.mark.parametrize("sizes", [(1, 1, 0, 0), (2, 5, 3, 0), (3, 40, 7, 9), (9, 3, 0, 4), (5, 120, 30, 30)])
+def test_shapes_for_any_robot_and_frontier_count(base_cfg, sizes):
+    model = actor(base_cfg)
+    g = random_graph(np.random.default_rng(1), *sizes)
+    with torch.no_grad():
+        log_p = model.log_assignment(collate([g]))
+        logp, ent = model.evaluate(collate([g]), torch.zeros(1, sizes[0], dtype=torch.long))
+    assert log_p.shape == (1, sizes[0], sizes[1])
+    assert torch.isfinite(log_p).all() and torch.isfinite(logp).all() and torch.isfinite(ent).all()
+
+
+@pytest.mark.parametrize("affinity", ["neural", "correlation", "geodesic"])
+@pytest.mark.parametrize("history", [True, False])
+def test_padded_batch_equals_unbatched(base_cfg, affinity, history):
+    model = actor(base_cfg, affinity=affinity, history=history)
+    rng = np.random.default_rng(2)
+    graphs = [random_graph(rng, *s) for s in [(3, 10, 4, 0), (1, 2, 0, 0), (5, 7, 3, 6), (2, 1, 0, 2)]]
+    graphs[2].reach_rf[1] = False  # a robot that reaches nothing
+    actions = torch.tensor([[0, 3, 1, -1, -1], [1, -1, -1, -1, -1], [2, -1, 0, 6, 4], [0, 0, -1, -1, -1]])
+    with torch.no_grad():
+        batch = collate(graphs)
+        log_p = model.log_assignment(batch)
+        logp, ent = model.evaluate(batch, actions)
+        for b, g in enumerate(graphs):
+            one = collate([g])
+            nr, nf = g.sizes()[:2]
+            single = model.log_assignment(one)[0]
+            reach = torch.from_numpy(g.reach_rf)
+            torch.testing.assert_close(log_p[b, :nr, :nf][reach], single[reach], rtol=1e-4, atol=1e-4)
+            lp1, ent1 = model.evaluate(one, actions[b : b + 1, :nr])
+            torch.testing.assert_close(logp[b], lp1[0], rtol=1e-4, atol=1e-4)
+            torch.testing.assert_close(ent[b], ent1[0], rtol=1e-4, atol=1e-4)
+
+
+def test_gradients_are_finite_through_padding(base_cfg):
+    model = actor(base_cfg)
+    rng = np.random.default_rng(3)
+    graphs = [random_graph(rng, 3, 12, 5, 4), random_graph(rng, 2, 3, 0, 0)]
+    graphs[0].reach_rf[2] = False
+    logp, ent = model.evaluate(collate(graphs), torch.tensor([[1, 2, -1], [0, 2, -1]]))
+    (logp.sum() + ent.sum()).backward()
+    grads = [p.grad for p in model.parameters() if p.grad is not None]
+    assert grads and all(torch.isfinite(g).all() for g in grads)
+    assert model.dustbin.grad is not None and model.dustbin.grad.abs() > 0
+
+
+def test_sinkhorn_rows_and_columns_normalised_with_dustbin():
+    torch.manual_seed(0)
+    b, n, m = 3, 4, 9
+    scores = torch.randn(b, n, m) * 3
+    row_mask = torch.tensor([[1, 1, 1, 1], [1, 1, 0, 0], [1, 1, 1, 0]], dtype=torch.bool)
+    col_mask = torch.ones(b, m, dtype=torch.bool)
+    col_mask[1, 5:] = False
+    pair = row_mask[:, :, None] & col_mask[:, None, :]
+    pair[2, 0, :4] = False  # masked pairs: no mass there
+    out = log_sinkhorn(scores, pair, row_mask, col_mask, torch.tensor(0.5), iters=200).exp()
+    for k in range(b):
+        nr, nc = int(row_mask[k].sum()), int(col_mask[k].sum())
+        p = out[k][: n + 1][:, : m + 1]
+        rows = p[:n][row_mask[k]].sum(dim=1)
+        cols = p[:, :m][:, col_mask[k]].sum(dim=0)
+        torch.testing.assert_close(rows, torch.ones_like(rows), atol=1e-4, rtol=0)
+        torch.testing.assert_close(cols, torch.ones_like(cols), atol=1e-4, rtol=0)
+        assert abs(float(p[n, :m][col_mask[k]].sum() + p[n, m]) - nc) < 1e-3  # dustbin row: one per frontier
+        assert abs(float(p[:n, m][row_mask[k]].sum() + p[n, m]) - nr) < 1e-3  # dustbin column: one per robot
+        assert float(p[:n][~row_mask[k]].sum()) == 0.0 and float(p[:, :m][:, ~col_mask[k]].sum()) == 0.0
+    assert float(out[2, 0, :4].max()) < 1e-30
+    # 5 iterations (the default) end on a column update: columns exact, rows close.
+    few = log_sinkhorn(scores[:1], pair[:1], row_mask[:1], col_mask[:1], torch.tensor(0.5), iters=5).exp()[0]
+    torch.testing.assert_close(few[:, :m].sum(dim=0), torch.ones(m), atol=1e-5, rtol=0)
+
+
+def test_permutation_equivariance_over_frontier_order(base_cfg):
+    for history in (True, False):
+        model = actor(base_cfg, history=history)
+        g = random_graph(np.random.default_rng(4), 3, 25, 6, 8)
+        perm = np.random.default_rng(5).permutation(25)
+        gp = GraphInput(g.xy_r, g.xy_f[perm], g.xy_w, g.xy_g, g.d_rf[:, perm], g.reach_rf[:, perm], g.d_rw, g.d_fg[perm])
+        with torch.no_grad():
+            a = model.log_assignment(collate([g]))[0]
+            b = model.log_assignment(collate([gp]))[0]
+        reach = torch.from_numpy(g.reach_rf[:, perm])
+        torch.testing.assert_close(a[:, perm][reach], b[reach], rtol=1e-4, atol=1e-4)
+
+
+def test_history_nodes_matter_only_with_history(base_cfg):
+    rng = np.random.default_rng(6)
+    g = random_graph(rng, 3, 15, 5, 5)
+    g2 = GraphInput(g.xy_r, g.xy_f, -g.xy_w, g.xy_g[::-1].copy(), g.d_rf, g.reach_rf, g.d_rw * 0.5, g.d_fg[:, ::-1].copy())
+    with torch.no_grad():
+        on = actor(base_cfg, history=True)
+        assert not torch.allclose(on.log_assignment(collate([g])), on.log_assignment(collate([g2])))
+        off = actor(base_cfg, history=False)
+        torch.testing.assert_close(off.log_assignment(collate([g])), off.log_assignment(collate([g2])))
+
+
+def test_ablation_affinities(base_cfg):
+    g = random_graph(np.random.default_rng(7), 3, 20, 4, 4, unreachable=0.0)
+    geo = actor(base_cfg, affinity="geodesic")
+    assert geo.mgnn is None and [n for n, _ in geo.named_parameters()] == ["dustbin"]
+    with torch.no_grad():
+        torch.testing.assert_close(geo.affinity(collate([g])), -torch.from_numpy(g.d_rf)[None])
+        neural = actor(base_cfg, affinity="neural").affinity(collate([g]))
+        corr = actor(base_cfg, affinity="correlation").affinity(collate([g]))
+    assert neural.shape == corr.shape == (1, 3, 20)
+    assert not torch.allclose(neural, corr)
+    with pytest.raises(NcmError, match="affinity"):
+        actor(base_cfg, affinity="euclidean")
+
+
+# --------------------------------------------------------------------------- decisions
+
+
+def test_deterministic_assignment_is_one_to_one_and_reachable():
+    rng = np.random.default_rng(8)
+    for _ in range(50):
+        n, m = int(rng.integers(1, 6)), int(rng.integers(1, 12))
+        log_p = rng.normal(size=(n, m))
+        reach = rng.random((n, m)) > 0.3
+        idx = deterministic_assignment(log_p, reach)
+        for i in range(n):
+            assert (idx[i] == -1) == (not reach[i].any())
+            if idx[i] >= 0:
+                assert reach[i, idx[i]]
+        if m >= n and reach.all():
+            assert len(set(idx.tolist())) == n
+    # Everybody prefers node 0; the Hungarian still hands out distinct nodes.
+    log_p = np.log(np.array([[0.9, 0.05, 0.05], [0.8, 0.15, 0.05], [0.7, 0.1, 0.2]]))
+    assert sorted(deterministic_assignment(log_p, np.ones((3, 3), bool)).tolist()) == [0, 1, 2]
+    # More robots than nodes: row argmax, shared.
+    assert deterministic_assignment(np.log(np.array([[0.9, 0.1], [0.6, 0.4], [0.3, 0.7]])), np.ones((3, 2), bool)).tolist() == [0, 0, 1]
+
+
+def test_masked_frontiers_never_chosen(base_cfg):
+    model = actor(base_cfg)
+    rng = np.random.default_rng(9)
+    planner = NeuralCoMappingPlanner(planner_cfg(base_cfg, sample=True), actor=model)
+    det = NeuralCoMappingPlanner(planner_cfg(base_cfg), actor=model)
+    for _ in range(20):
+        g = random_graph(rng, 3, 8, 2, 2, unreachable=0.7)
+        g.reach_rf[0] = False
+        for p in (planner, det):
+            idx, logp, _ = p.decide(g, rng)
+            assert idx[0] == -1 and np.isfinite(logp)
+            for i in (1, 2):
+                assert g.reach_rf[i, idx[i]]
+    probs = np.array([[0.0, 0.5, 0.5], [0.5, 0.25, 0.25]])
+    reach = np.array([[True, False, True], [False, True, True]])
+    draws = np.array([sample_rows(probs, reach, np.random.default_rng(s)) for s in range(200)])
+    assert set(draws[:, 0].tolist()) == {2} and set(draws[:, 1].tolist()) == {1, 2}
+
+
+# --------------------------------------------------------------------------- planner on a map
+
+
+def box_snapshot(h=40, w=120, explored_cols=60):
+    walls = np.zeros((h, w), dtype=bool)
+    walls[[0, -1], :] = True
+    walls[:, [0, -1]] = True
+    walls[: h // 2 + 5, w // 2] = True  # a wall half across, with a gap below
+    explored = np.zeros((h, w), dtype=bool)
+    explored[:, :explored_cols] = True
+    geometry = GridGeometry((h, w), RES, (0.0, 0.0))
+    return OccupancyMap(geometry, explored, walls & explored)
+
+
+def context(occ, nodes, robots, cfg, seed=0) -> PlanningContext:
+    nodes = np.asarray(nodes, dtype=np.int64)
+    robots = np.asarray(robots, dtype=np.int64)
+    xy = occ.geometry.cell_to_world(robots)
+    return PlanningContext(
+        step=0, map=occ, frontiers=FrontierSet(nodes.copy(), nodes, np.ones(len(nodes), np.int64)),
+        robot_cells=robots, robot_poses=np.concatenate([xy, np.zeros((len(robots), 1))], axis=1),
+        geodesic=GeodesicOracle(occ, GeodesicSettings.from_cfg(cfg.geodesic)),
+        previous=Assignment.none(len(robots)), goal_reached=np.zeros(len(robots), bool),
+        rng=np.random.default_rng(seed),
+    )
+
+
+def test_graph_distances_and_history(base_cfg):
+    occ = box_snapshot()
+    nodes = [[5, 59], [20, 59], [35, 59], [35, 30]]
+    robots = [[10, 10], [30, 10]]
+    ctx = context(occ, nodes, robots, base_cfg)
+    settings = GraphSettings.from_cfg(base_cfg.planner)
+    history = History(settings.history_cell_m)
+    history.add_robots(np.array([[10, 10], [10, 11], [30, 40]]), RES)  # (10, 11) shares a 40 cm cell
+    history.add_goals(np.array([[35, 30], [-1, -1]]), RES)
+    assert len(history.cells("w")) == 2 and len(history.cells("g")) == 1
+    g, d_rf = build_graph(ctx, history, settings)
+    assert g.sizes() == (2, 4, 2, 1)
+    assert np.all((g.xy_f >= -1) & (g.xy_f <= 1))
+    np.testing.assert_allclose(g.d_rf, np.minimum(d_rf / settings.dist_scale_m, settings.dist_clip), rtol=1e-5)
+    assert d_rf[0, 3] > np.hypot(25, 20) * RES * 0.95  # geodesic, at least the straight line
+    assert g.reach_rf.all() and g.d_fg.shape == (4, 1) and g.d_fg[3, 0] < 0.1  # node 3 is the goal itself
+    # Pooling the sources: each member = its representative's distance + the line between them.
+    cells = np.array([[5, 10], [6, 10], [30, 50], [31, 50]])
+    exact = frontier_goal_metres(ctx.geodesic, np.array(nodes), cells)
+    pooled = frontier_goal_metres(ctx.geodesic, np.array(nodes), cells, max_fields=2)
+    assert pooled.shape == exact.shape == (4, 4)
+    assert np.all(pooled >= exact - 0.25) and np.all(pooled <= exact + 0.5)
+
+
+def test_planner_plans_and_keeps_history(base_cfg):
+    occ = box_snapshot()
+    nodes = [[5, 59], [20, 59], [35, 59], [35, 30], [3, 40]]
+    cfg = planner_cfg(base_cfg)
+    planner = NeuralCoMappingPlanner(cfg, actor=actor(base_cfg))
+    planner.reset(3)
+    ctx = context(occ, nodes, [[10, 10], [30, 10], [20, 20]], base_cfg)
+    goals = planner.plan(ctx).goals
+    assert goals.shape == (3, 2) and len({tuple(x) for x in goals.tolist()}) == 3
+    assert all(tuple(x) in {tuple(n) for n in nodes} for x in goals.tolist())
+    assert len(planner.history.cells("w")) == 3 and len(planner.history.cells("g")) == 3
+    planner.plan(context(occ, nodes, [[10, 10], [30, 10], [20, 20]], base_cfg))
+    assert len(planner.history.cells("w")) == 3  # same cells: de-duplicated
+    planner.reset(3)
+    assert len(planner.history.cells("w")) == 0 and len(planner.history.cells("g")) == 0
+
+
+def test_sampling_is_reproducible_per_seed(base_cfg):
+    occ = box_snapshot()
+    nodes = [[r, 59] for r in range(3, 38, 4)] + [[3, c] for c in range(30, 58, 4)]
+    model = actor(base_cfg)
+    runs = []
+    for seed in (1, 1, 2):
+        planner = NeuralCoMappingPlanner(planner_cfg(base_cfg, sample=True), actor=model)
+        planner.reset(3)
+        draws = [planner.plan(context(occ, nodes, [[10, 10], [30, 10], [20, 20]], base_cfg, seed=seed + 10 * k)).goals
+                 for k in range(5)]
+        runs.append(np.stack(draws))
+    np.testing.assert_array_equal(runs[0], runs[1])
+
+
+def test_geodesic_affinity_goes_to_the_near_frontiers(base_cfg):
+    occ = box_snapshot()
+    nodes = [[5, 45], [35, 45], [20, 59]]
+    robots = [[6, 40], [34, 40]]
+    planner = make_planner(planner_cfg(base_cfg, affinity="geodesic"))  # no checkpoint needed
+    assert isinstance(planner, NeuralCoMappingPlanner)
+    planner.reset(2)
+    goals = planner.plan(context(occ, nodes, robots, base_cfg)).goals
+    assert goals.tolist() == [[5, 45], [35, 45]]
+
+
+def test_training_session_records_decisions(base_cfg):
+    occ = box_snapshot()
+    nodes = [[5, 59], [20, 59], [35, 59]]
+    model = actor(base_cfg)
+    with training_session(model) as session:
+        planner = make_planner(planner_cfg(base_cfg))
+        planner.reset(2)
+        assert planner.sample and planner.actor is model
+        planner.plan(context(occ, nodes, [[10, 10], [30, 10]], base_cfg))
+    assert len(session.decisions) == 1
+    d = session.decisions[0]
+    assert d.graph.sizes() == (2, 3, 0, 0) and d.action.shape == (2,) and d.log_prob <= 0
+    with torch.no_grad():
+        lp, _ = model.evaluate(collate([d.graph]), torch.from_numpy(d.action)[None])
+    assert abs(float(lp[0]) - d.log_prob) < 1e-4
+
+
+# --------------------------------------------------------------------------- model files
+
+
+def test_checkpoint_round_trip_and_errors(base_cfg, tmp_path, monkeypatch):
+    model = actor(base_cfg, seed=3)
+    with torch.no_grad():
+        model.dustbin.fill_(0.3)
+    path = tmp_path / "m.pt"
+    ncm_io.save_model(model, path)
+    planner = make_planner(planner_cfg(base_cfg, checkpoint=str(path)))
+    g = random_graph(np.random.default_rng(10), 3, 9, 2, 3)
+    with torch.no_grad():
+        torch.testing.assert_close(planner.actor.log_assignment(collate([g])), model.log_assignment(collate([g])))
+    # A run directory works too (its model.pt).
+    (tmp_path / "run").mkdir()
+    ncm_io.save_model(model, tmp_path / "run" / ncm_io.MODEL_FILE)
+    assert make_planner(planner_cfg(base_cfg, checkpoint=str(tmp_path / "run"))).actor.arch == model.arch
+
+    corrupt = tmp_path / "corrupt.pt"
+    corrupt.write_bytes(path.read_bytes()[:1000])
+    for bad in (corrupt, tmp_path / "missing.pt"):
+        with pytest.raises(NcmError) as err:
+            make_planner(planner_cfg(base_cfg, checkpoint=str(bad)))
+        assert "\n" not in str(err.value)
+    junk = tmp_path / "junk.pt"
+    torch.save({"hello": 1}, junk)
+    with pytest.raises(NcmError, match="not an ncm model"):
+        make_planner(planner_cfg(base_cfg, checkpoint=str(junk)))
+    with pytest.raises(NcmError, match="planner.blocks=3.*planner.blocks=2"):
+        make_planner(planner_cfg(base_cfg, checkpoint=str(path), blocks=2))
+    with pytest.raises(NcmError, match="planner.history"):
+        make_planner(planner_cfg(base_cfg, checkpoint=str(path), history=False))
+    broken = ncm_io.model_payload(model)
+    broken["actor"] = {k: v[..., :1] if v.ndim else v for k, v in broken["actor"].items()}
+    torch.save(broken, tmp_path / "shapes.pt")
+    with pytest.raises(NcmError, match="does not fit"):
+        make_planner(planner_cfg(base_cfg, checkpoint=str(tmp_path / "shapes.pt")))
+
+    monkeypatch.setattr(ncm_io, "DEFAULT_MODEL", tmp_path / "nope" / "ncm_default.pt")
+    with pytest.raises(NcmError, match="no bundled NeuralCoMapping model"):
+        make_planner(planner_cfg(base_cfg))
+
+
+def test_network_speed_smoke(base_cfg):
+    """Loose bound (shared CI cores); the real figure is `ncm bench plan`."""
+    import time
+
+    model = actor(base_cfg)
+    planner = NeuralCoMappingPlanner(planner_cfg(base_cfg), actor=model)
+    g = random_graph(np.random.default_rng(11), 3, 300, 40, 40, unreachable=0.0)
+    rng = np.random.default_rng(0)
+    planner.decide(g, rng)
+    t = time.process_time()
+    for _ in range(5):
+        planner.decide(g, rng)
+    assert (time.process_time() - t) / 5 < 0.1
+
+
+def test_bench_plan_reports_the_three_figures():
+    from ncm_cli.ncm.bench import bench_plan
+
+    cfg = compose(["planner=ncm", "planner.bench.scene=procedural:small:0", "planner.bench.frontiers=20",
+                   "planner.bench.history_cycles=3", "planner.bench.repeats=1",
+                   "planner.bench.explore_radius_m=1.0"])
+    out = bench_plan(cfg)
+    assert set(out["plan_ms"]) == set(out["plan_cpu_ms"]) == {"ncm_network", "ncm_total", "coscan"}
+    assert all(v > 0 for v in out["plan_ms"].values())
+    assert out["snapshot"]["frontier_nodes"] == 20 and out["snapshot"]["robots"] == 3

@@ -1,0 +1,226 @@
+"""PPO training of the learned planner: GAE, rewards, the update, checkpoints and tiny runs."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from ncm_cli.config import compose
+from ncm_cli.errors import NcmError
+from ncm_cli.ncm.graph import GraphInput
+from ncm_cli.ncm.planner import actor_from_cfg
+from ncm_cli.train.checkpoint import read_checkpoint, restore, save_checkpoint
+from ncm_cli.train.critic import CHANNELS, SCALARS, Critic, critic_obs
+from ncm_cli.train.ppo import PPOSettings, RolloutBatch, chunks, clipped_objective, gae, ppo_update
+from ncm_cli.train.rollout import cycle_rewards
+from ncm_cli.train.trainer import check_training_scenes, train_cli, train_overrides
+from ncm_cli.experiments import runio
+from ncm_cli.types import GridGeometry, OccupancyMap
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED_SCENES = REPO.parent / "shared" / "scenes"
+
+TINY = [
+    "scene=procedural:small:0",
+    "train.scenes=procedural:small:0-2",
+    "train.episodes_per_update=1",
+    "train.workers=1",
+    "train.save_every=1",
+    "train.minibatches=2",
+    "train.epochs=1",
+    "episode.max_steps_base=40",
+    "episode.max_steps_per_m2=0",
+]
+
+
+@pytest.fixture(scope="module")
+def cfg():
+    return compose(train_overrides([]))
+
+
+def test_train_overrides_put_user_choices_last():
+    base = train_overrides([])
+    assert base[:2] == ["planner=ncm", "sim=grid"] and base[2] in ("+train=default", "train=default")
+    assert train_overrides(["sim=pybullet", "seed=3"]) == ["planner=ncm", base[2], "sim=pybullet", "seed=3"]
+    assert compose(base).train.epochs == 4  # composes either way
+
+
+def test_gae_by_hand():
+    r = np.array([1.0, 0.0, 2.0])
+    v = np.array([0.5, 0.2, 1.0])
+    g, lam = 0.9, 0.8
+    d2 = 2.0 + g * 3.0 - 1.0
+    d1 = 0.0 + g * 1.0 - 0.2
+    d0 = 1.0 + g * 0.2 - 0.5
+    expect = [d0 + g * lam * (d1 + g * lam * d2), d1 + g * lam * d2, d2]
+    np.testing.assert_allclose(gae(r, v, 3.0, g, lam), expect)
+
+
+def test_cycle_rewards_count_steps_and_new_area():
+    r = cycle_rewards([0, 25, 40], [0.1, 0.3, 0.35], 60, 0.5, 80.0, -0.015, 0.005)
+    np.testing.assert_allclose(r, [-0.015 * 25 + 0.005 * 0.2 * 80, -0.015 * 15 + 0.005 * 0.05 * 80, -0.015 * 20 + 0.005 * 0.15 * 80])
+
+
+def test_critic_obs_and_forward(cfg):
+    h, w = 50, 80
+    geometry = GridGeometry((h, w), 0.1, (0.0, 0.0))
+    explored = np.zeros((h, w), bool)
+    explored[:, :40] = True
+    occ = OccupancyMap(geometry, explored, np.zeros((h, w), bool))
+    truth = np.ones((h, w), bool)
+    maps, scalars = critic_obs(occ, truth, np.array([[10, 10], [45, 70]]), 16)
+    assert maps.shape == (CHANNELS, 16, 16) and maps.dtype == np.uint8 and scalars.shape == (SCALARS,)
+    assert maps[3].sum() == 2 * 255  # both robots survive the pooling
+    # The map is padded to a square (80 x 80 cells -> 16 x 16): explored = the top-left 10 x 8 pixels.
+    assert maps[0, :10, :8].min() == 255 and maps[0, 10:].max() == 0 and maps[0, :, 8:].max() == 0
+    assert maps[2, :10].min() == 255 and maps[2, 10:].max() == 0
+    np.testing.assert_allclose(scalars[:2], [h * w * 0.01 / 100, h * 40 * 0.01 / 100], rtol=1e-5)
+    critic = Critic.from_cfg(cfg.train)
+    m, s = critic_obs(occ, truth, np.array([[10, 10]]), int(cfg.train.critic_size))
+    out = critic(torch.from_numpy(np.stack([m, m])), torch.from_numpy(np.stack([s, s])))
+    assert out.shape == (2,) and torch.isfinite(out).all()
+
+
+def synthetic_batch(cfg, n=24, seed=0) -> RolloutBatch:
+    rng = np.random.default_rng(seed)
+    torch.manual_seed(seed)
+    actor = actor_from_cfg(cfg.planner)
+    graphs, actions = [], []
+    for _ in range(n):
+        nr, nf, nw, ng = 3, int(rng.integers(2, 15)), int(rng.integers(0, 5)), int(rng.integers(0, 5))
+        reach = np.ones((3, nf), bool)
+        g = GraphInput(
+            *(rng.uniform(-1, 1, (k, 2)).astype(np.float32) for k in (nr, nf, nw, ng)),
+            rng.uniform(0, 2, (nr, nf)).astype(np.float32), reach,
+            rng.uniform(0, 2, (nr, nw)).astype(np.float32), rng.uniform(0, 2, (nf, ng)).astype(np.float32),
+        )
+        graphs.append(g)
+        actions.append(rng.integers(nf, size=nr))
+    from ncm_cli.ncm.graph import collate
+    from ncm_cli.train.ppo import padded_actions
+
+    with torch.no_grad():
+        logp, _ = actor.evaluate(collate(graphs), padded_actions(actions))
+    size = int(cfg.train.critic_size)
+    maps = torch.from_numpy(rng.integers(0, 256, (n, CHANNELS, size, size), dtype=np.uint8))
+    adv = torch.from_numpy(rng.normal(size=n)).float()
+    values = torch.zeros(n)
+    batch = RolloutBatch(graphs, actions, logp, maps, torch.rand(n, SCALARS), values, adv, adv + values)
+    return actor, batch
+
+
+def test_ppo_update_changes_parameters_and_lowers_the_loss(cfg):
+    actor, data = synthetic_batch(cfg)
+    critic = Critic.from_cfg(cfg.train)
+    # Two mini-batches of 12 (the defaults' 12 mini-batches of 2 would normalise advantages
+    # over pairs: too noisy to promise a lower full-batch loss).
+    settings = replace(PPOSettings.from_cfg(cfg.train), minibatches=2)
+    optimizer = torch.optim.Adam(
+        [{"params": list(actor.parameters()), "lr": float(cfg.train.lr_actor)},
+         {"params": list(critic.parameters()), "lr": float(cfg.train.lr_critic)}],
+        eps=float(cfg.train.adam_eps),
+    )
+    before = [p.detach().clone() for p in actor.parameters()]
+    critic_before = [p.detach().clone() for p in critic.parameters()]
+    loss_before = clipped_objective(actor, critic, data, settings)
+    stats = ppo_update(actor, critic, optimizer, data, settings, np.random.default_rng(0))
+    loss_after = clipped_objective(actor, critic, data, settings)
+    assert loss_after < loss_before
+    assert any(not torch.equal(a, b) for a, b in zip(before, actor.parameters()))
+    assert any(not torch.equal(a, b) for a, b in zip(critic_before, critic.parameters()))
+    assert {"pg_loss", "v_loss", "entropy", "approx_kl", "clipfrac", "explained_var", "grad_norm"} <= set(stats)
+
+
+def test_chunks_cover_the_minibatch_within_budget():
+    costs = np.array([10, 200, 30, 30, 500, 5])
+    idx = np.array([0, 1, 2, 3, 4, 5])
+    out = chunks(idx, costs, 400)
+    assert sorted(np.concatenate(out).tolist()) == idx.tolist()
+    for c in out:
+        assert len(c) == 1 or costs[c].max() * len(c) <= 400
+
+
+def test_training_scenes_refuse_shared_scene_maps(cfg, tmp_path):
+    assert len(check_training_scenes("procedural:small,middle:0-4", cfg)) == 10
+    for spec in (str(SHARED_SCENES), str(SHARED_SCENES / "ipa" / "lab_ipa.yaml"), f"procedural:small:0,{SHARED_SCENES}/x.yaml"):
+        with pytest.raises(NcmError, match="shared/scenes"):
+            check_training_scenes(spec, cfg)
+
+
+def test_train_refuses_bad_configs(tmp_path):
+    with pytest.raises(NcmError, match="planner=ncm"):
+        train_cli(compose(train_overrides(["planner=coscan", f"out={tmp_path}"])))
+    with pytest.raises(NcmError, match="nothing to learn"):
+        train_cli(compose(train_overrides(["planner.affinity=geodesic", f"out={tmp_path}"])))
+    with pytest.raises(NcmError, match="no checkpoint.pt"):
+        train_cli(None, resume_dir=tmp_path)
+
+
+def test_checkpoint_round_trip(cfg, tmp_path):
+    actor, data = synthetic_batch(cfg, n=6)
+    critic = Critic.from_cfg(cfg.train)
+    optimizer = torch.optim.Adam(list(actor.parameters()) + list(critic.parameters()), lr=1e-3)
+    ppo_update(actor, critic, optimizer, data, PPOSettings.from_cfg(cfg.train), np.random.default_rng(0))
+    rng = np.random.default_rng(5)
+    rng.random(3)
+    save_checkpoint(tmp_path, actor, critic, optimizer, rng, {"update": 7, "env_steps": 100, "episodes": 3, "wall_s": 1.0}, cfg)
+    expected_draw = rng.random()
+    payload = read_checkpoint(tmp_path)
+    actor2 = actor_from_cfg(cfg.planner)
+    critic2 = Critic.from_cfg(cfg.train)
+    optimizer2 = torch.optim.Adam(list(actor2.parameters()) + list(critic2.parameters()), lr=1e-3)
+    rng2 = np.random.default_rng(0)
+    counters = restore(payload, tmp_path / "checkpoint.pt", actor2, critic2, optimizer2, rng2)
+    assert counters["update"] == 7 and rng2.random() == expected_draw
+    for a, b in zip(list(actor.parameters()) + list(critic.parameters()), list(actor2.parameters()) + list(critic2.parameters())):
+        assert torch.equal(a, b)
+    assert optimizer2.state_dict()["state"].keys() == optimizer.state_dict()["state"].keys()
+    # The planner loads the run's model.pt.
+    from ncm_cli.planners import make_planner
+
+    pcfg = cfg.planner.copy()
+    pcfg.checkpoint = str(tmp_path)
+    assert make_planner(pcfg).actor.arch == actor.arch
+    # Corrupt checkpoint: one line.
+    (tmp_path / "checkpoint.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(NcmError) as err:
+        train_cli(None, resume_dir=tmp_path)
+    assert "corrupt" in str(err.value) and "\n" not in str(err.value)
+
+
+def test_tiny_training_run_then_resume(tmp_path):
+    run = tmp_path / "run"
+    cfg = compose(train_overrides(TINY + ["train.updates=1", f"out={run}"]))
+    assert train_cli(cfg) == run
+    rows = runio.read_csv(run / "metrics.csv")
+    assert [r["update"] for r in rows] == ["1"]
+    assert int(rows[0]["env_steps"]) > 0 and float(rows[0]["coverage_mean"]) > 0
+    assert (run / "checkpoint.pt").is_file() and (run / "model.pt").is_file() and (run / "config.yaml").is_file()
+    first = read_checkpoint(run)
+    assert first["counters"]["update"] == 1
+
+    with pytest.raises(NcmError, match="already holds a training run"):
+        train_cli(cfg)
+    with pytest.raises(NcmError, match="cannot apply overrides"):
+        train_cli(None, resume_dir=run, overrides=["train.no_such_key=3"])
+
+    train_cli(None, resume_dir=run, overrides=[f"resume={run}", "train.updates=2"])
+    rows = runio.read_csv(run / "metrics.csv")
+    assert [r["update"] for r in rows] == ["1", "2"]
+    assert int(rows[1]["env_steps"]) > int(rows[0]["env_steps"])
+    second = read_checkpoint(run)
+    assert second["counters"]["update"] == 2
+    changed = any(not torch.equal(first["actor"][k], second["actor"][k]) for k in first["actor"])
+    assert changed
+
+
+@pytest.mark.slow
+def test_parallel_workers(tmp_path):
+    cfg = compose(train_overrides(TINY + ["train.updates=1", "train.episodes_per_update=2", "train.workers=2", f"out={tmp_path}"]))
+    train_cli(cfg)
+    rows = runio.read_csv(tmp_path / "metrics.csv")
+    assert rows[0]["episodes"] == "2"
