@@ -20,7 +20,7 @@ REQUIRED = (
     "scene,area_m2,size_bin,planner,robots,seed,sim,steps,coverage,done_reason,plan_ms_mean,plan_ms_p95,"
     "path_length_m,collisions,wall_s"
 ).split(",")
-CLOCK_COLUMNS = {"wall_s", "plan_ms_mean", "plan_ms_p95"}
+CLOCK_COLUMNS = {"wall_s", "loop_s", "plan_ms_mean", "plan_ms_p95"}
 
 
 def ncm(*args: str, cwd=None) -> subprocess.CompletedProcess:

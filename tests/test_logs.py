@@ -518,14 +518,15 @@ def test_a_long_synthetic_episode_stays_small(tmp_path):
 
 # -- end to end: the real episode loop --------------------------------------------------------
 
-CLOCK_COLUMNS = {"wall_s", "plan_ms_mean", "plan_ms_p95"}
+CLOCK_COLUMNS = {"wall_s", "loop_s", "plan_ms_mean", "plan_ms_p95"}
 
 
 @pytest.fixture(scope="module")
 def real_episode(tmp_path_factory):
     from ncm_cli.logs import run_logged_episode
 
-    cfg = make_cfg("episode.max_steps_base=400", "episode.max_steps_per_m2=0")
+    # small chunks, so that cutting the file loses whole chunks, the episode's end among them
+    cfg = make_cfg("episode.max_steps_base=400", "episode.max_steps_per_m2=0", "log.chunk_size_kb=8")
     path = episode_log_path(tmp_path_factory.mktemp("run"), "procedural:small:0", str(cfg.planner.name), 0)
     result = run_logged_episode(cfg, "procedural:small:0", 0, path)
     return cfg, path, result
