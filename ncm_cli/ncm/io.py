@@ -8,13 +8,12 @@ counters and the composed config; see ncm_cli/train/checkpoint.py). The planner 
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import torch
 
 from ncm_cli.errors import NcmError
+from ncm_cli.experiments.runio import atomic_write
 from ncm_cli.ncm.model import Actor, Arch
 
 MODEL_FORMAT = "ncm-model"
@@ -25,20 +24,8 @@ MODEL_FILE = "model.pt"  # inside a `ncm train` run dir
 CHECKPOINT_FILE = "checkpoint.pt"
 
 def atomic_torch_save(payload: dict, path: Path) -> None:
-    """torch.save through a temporary file in the same folder + os.replace: never half a file."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            torch.save(payload, handle)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    """torch.save through a temporary file + os.replace: never half a file."""
+    atomic_write(path, lambda handle: torch.save(payload, handle), binary=True)
 
 
 def read_payload(path: Path, what: str = "checkpoint") -> dict:
