@@ -224,7 +224,9 @@ def run_episode(cfg: DictConfig, scene_spec: str, seed: int, observer: EpisodeOb
                     first_reach[t] = step
             if observer is not None and hasattr(observer, "on_step"):
                 observer.on_step(step, obs, occ, waypoints, {"coverage": coverage, "collisions": collisions})
-            if still_steps >= int(cfg.episode.stuck_steps) and np.all(actions != Action.STAY):
+            # Nobody moved or turned for this long, while reachable frontiers remain: waiting
+            # robots get new goals within a planning cycle, so this only happens when they cannot.
+            if still_steps >= int(cfg.episode.stuck_steps):
                 done_reason = "stuck"
                 break
         loop_s = time.perf_counter() - loop_start
