@@ -344,3 +344,18 @@ def test_tight_door_falls_back_to_the_tight_margin():
     )
     assert status == REACHED and sim.bumps == 0
     assert clearance_m(fine, trail, RES / 2).min() >= ROBOT.radius
+
+
+def test_compiled_and_numpy_descent_agree_on_random_fields():
+    import ncm_cli.local_planner as lp
+
+    if lp._successors_jit is None:
+        pytest.skip("numba not installed: only the numpy rule runs")
+    rng = np.random.default_rng(0)
+    for k in range(40):
+        h, w = rng.integers(1, 50, 2)
+        value = rng.random((h, w)) * 10
+        value[rng.random((h, w)) < 0.2] = np.inf
+        if k % 4 == 0:
+            value = np.round(value)  # ties: both must pick the first neighbour in order
+        assert np.array_equal(lp._successors_numpy(value), lp._successors_jit(value, lp._DR, lp._DC, lp._INV_LEN))

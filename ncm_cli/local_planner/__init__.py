@@ -53,6 +53,11 @@ from scipy import ndimage
 from ncm_cli.geodesic import disk, fmm_distance
 from ncm_cli.types import GridGeometry, OccupancyMap, RobotSpec
 
+try:
+    import numba
+except ImportError:  # pragma: no cover - exercised where numba is absent
+    numba = None
+
 OK = "ok"
 REACHED = "reached"
 UNREACHABLE = "unreachable"
@@ -317,22 +322,9 @@ class LocalPlanner:
     @staticmethod
     def _successors(value: np.ndarray) -> np.ndarray:
         """Flat index of each cell's steepest-descent neighbour (-1 where none is lower)."""
-        h, w = value.shape
-        pad = np.pad(value, 1, constant_values=np.inf)
-        nbs = np.stack([pad[1 + dr : 1 + dr + h, 1 + dc : 1 + dc + w] for dr, dc, _ in _NEIGHBOURS])
-        finite = np.isfinite(nbs)
-        with np.errstate(invalid="ignore"):
-            slope = (nbs - value[None]) * _INV_LEN[:, None, None]
-        slope[~finite] = np.inf
-        # A diagonal step needs both side cells passable (no cutting between two blocked cells).
-        for d, (a, b) in _DIAGONAL_SIDES.items():
-            slope[d][~(finite[a] & finite[b])] = np.inf
-        choice = np.argmin(slope, axis=0)
-        best = np.take_along_axis(slope, choice[None], axis=0)[0]
-        flat = np.arange(h * w, dtype=np.int64).reshape(h, w)
-        nxt = flat + _DR[choice] * w + _DC[choice]
-        nxt[~(best < 0)] = -1  # also where the cell itself is inf (nan slopes)
-        return nxt.ravel()
+        if _successors_jit is not None:
+            return _successors_jit(np.ascontiguousarray(value, dtype=np.float64), _DR, _DC, _INV_LEN)
+        return _successors_numpy(value)
 
     # --------------------------------------------------------------- queries
     def _in_window(self, field: _Field, robot) -> bool:
@@ -452,3 +444,64 @@ class LocalPlanner:
         if c1 < w:
             on |= path[:, 1] == c1 - 1
         return bool(on.any())
+
+
+def _successors_numpy(value: np.ndarray) -> np.ndarray:
+    """Flat index of each cell's steepest-descent neighbour (-1 where none is lower)."""
+    h, w = value.shape
+    pad = np.pad(value, 1, constant_values=np.inf)
+    nbs = np.stack([pad[1 + dr : 1 + dr + h, 1 + dc : 1 + dc + w] for dr, dc, _ in _NEIGHBOURS])
+    finite = np.isfinite(nbs)
+    with np.errstate(invalid="ignore"):
+        slope = (nbs - value[None]) * _INV_LEN[:, None, None]
+    slope[~finite] = np.inf
+    # A diagonal step needs both side cells passable (no cutting between two blocked cells).
+    for d, (a, b) in _DIAGONAL_SIDES.items():
+        slope[d][~(finite[a] & finite[b])] = np.inf
+    choice = np.argmin(slope, axis=0)
+    best = np.take_along_axis(slope, choice[None], axis=0)[0]
+    flat = np.arange(h * w, dtype=np.int64).reshape(h, w)
+    nxt = flat + _DR[choice] * w + _DC[choice]
+    nxt[~(best < 0)] = -1  # also where the cell itself is inf (nan slopes)
+    return nxt.ravel()
+
+
+def _successors_loop(value, dr, dc, inv_len):
+    """The same rule as ``_successors_numpy`` as a plain loop (compiled with numba): the
+    vectorised version builds eight shifted copies of the field, which costs more than the FMM
+    run itself on small windows. Ties go to the first neighbour in ``_NEIGHBOURS`` order."""
+    h, w = value.shape
+    out = np.empty(h * w, dtype=np.int64)
+    slope = np.empty(8)
+    finite = np.empty(8, dtype=np.bool_)
+    for r in range(h):
+        for c in range(w):
+            v = value[r, c]
+            for d in range(8):
+                rr, cc = r + dr[d], c + dc[d]
+                if 0 <= rr < h and 0 <= cc < w and np.isfinite(value[rr, cc]):
+                    finite[d] = True
+                    slope[d] = (value[rr, cc] - v) * inv_len[d]
+                else:
+                    finite[d] = False
+                    slope[d] = np.inf
+            # diagonals (indices 4..7) need both orthogonal side cells passable
+            if not (finite[0] and finite[2]):
+                slope[4] = np.inf
+            if not (finite[0] and finite[3]):
+                slope[5] = np.inf
+            if not (finite[1] and finite[2]):
+                slope[6] = np.inf
+            if not (finite[1] and finite[3]):
+                slope[7] = np.inf
+            best, choice = slope[0], 0
+            for d in range(1, 8):
+                if slope[d] < best:
+                    best, choice = slope[d], d
+            out[r * w + c] = (r + dr[choice]) * w + (c + dc[choice]) if best < 0 else -1
+    return out
+
+
+_successors_jit = (
+    numba.njit(cache=True, nogil=True, error_model="numpy")(_successors_loop) if numba is not None else None
+)
