@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import List, Optional
 
 import typer
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 
 from ncm_cli.errors import EXIT_BAD_INPUT, NcmError
 
@@ -59,6 +59,35 @@ def _validate(cfg: DictConfig) -> None:
         raise NcmError(f"seed must be an integer, got {cfg.seed!r}")
 
 
+def _sweep_configs(planners: list[str], overrides: list[str]) -> list[DictConfig]:
+    """One config per planner. In a sweep, a `planner.KEY=...` override goes to the planners
+    that have KEY (`planner=ncm,coscan planner.checkpoint=m.pt`); a key none of them has is an error."""
+    from ncm_cli.config import compose
+
+    if len(planners) <= 1:
+        cfg = compose(overrides + [f"planner={p}" for p in planners])
+        _validate(cfg)
+        return [cfg]
+    absent = object()
+
+    def has(base: DictConfig, item: str) -> bool:
+        key = item.lstrip("+~").split("=", 1)[0].split(".", 1)[1]
+        return OmegaConf.select(base.planner, key, default=absent) is not absent
+
+    shared = [o for o in overrides if not o.lstrip("+~").startswith("planner.")]
+    specific = [o for o in overrides if o.lstrip("+~").startswith("planner.")]
+    bases = {p: compose(shared + [f"planner={p}"]) for p in planners}
+    for item in specific:
+        if not any(has(b, item) for b in bases.values()):
+            raise NcmError(f"unknown config key '{item.split('=', 1)[0]}' for planners {', '.join(planners)}")
+    configs = []
+    for p, base in bases.items():
+        cfg = compose(shared + [f"planner={p}"] + [o for o in specific if has(base, o)])
+        _validate(cfg)
+        configs.append(cfg)
+    return configs
+
+
 def _not_yet(command: str, issue: str) -> None:
     raise NcmError(f"`ncm {command}` is not yet available: {issue}")
 
@@ -81,7 +110,7 @@ def eval_command(
     `planner=greedy,coscan` runs several planners in one sweep; `resume=<run dir>` continues an
     interrupted run (finished episodes are kept).
     """
-    from ncm_cli.config import compose, to_yaml
+    from ncm_cli.config import to_yaml
     from ncm_cli.experiments import runio
     from ncm_cli.experiments.evaluate import run_eval, split_sweep
 
@@ -97,11 +126,7 @@ def eval_command(
     planners, rest = split_sweep(given, "planner")
     if jobs is not None:
         rest.append(f"jobs={jobs}")
-    configs = []
-    for planner in planners or [None]:
-        cfg = compose(rest + ([f"planner={planner}"] if planner else []))
-        _validate(cfg)
-        configs.append(cfg)
+    configs = _sweep_configs(planners, rest)
     if cfg_only:
         typer.echo("\n---\n".join(to_yaml(c) for c in configs), nl=False)
         raise typer.Exit(0)

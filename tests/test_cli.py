@@ -90,3 +90,12 @@ def test_not_yet_available_still_validates_overrides():
 
 def test_replay_of_a_missing_log_is_one_line(tmp_path):
     assert_one_line_error(ncm("replay", str(tmp_path / "nope.mcap")))
+
+
+def test_planner_keys_in_a_sweep_go_to_the_planners_that_have_them():
+    proc = ncm("eval", "planner=ncm,coscan", "planner.checkpoint=/m.pt", "planner.tour=tsp", "--cfg")
+    assert proc.returncode == 0, proc.stderr
+    ncm_cfg, coscan_cfg = (d["planner"] for d in yaml.safe_load_all(proc.stdout))
+    assert ncm_cfg["checkpoint"] == "/m.pt" and "tour" not in ncm_cfg
+    assert coscan_cfg["tour"] == "tsp" and "checkpoint" not in coscan_cfg
+    assert_one_line_error(ncm("eval", "planner=ncm,coscan", "planner.nokey=1"), "planner.nokey")
