@@ -12,6 +12,7 @@ import sys
 
 from omegaconf import DictConfig
 from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
 from ncm_cli.config import with_group, with_values
@@ -35,9 +36,21 @@ def bench_episode_cli(cfg: DictConfig, steps: int | None, as_json: bool) -> dict
     steps = int(steps or cfg.bench.steps)
     scene = str(cfg.bench.episode_scene)
     base = with_values(cfg, robots=int(cfg.bench.robots), episode={"max_steps_base": steps, "max_steps_per_m2": 0})
+    runs = [("grid", str(cfg.planner.name)), ("pybullet", str(cfg.planner.name))]
+    runs += [("grid", str(p)) for p in cfg.bench.planners if str(p) != str(cfg.planner.name)]
+    results = {}
+    with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                  console=Console(stderr=True)) as progress:
+        task = progress.add_task("bench episode", total=len(runs))
+        for backend, planner in runs:
+            progress.update(task, description=f"{planner} on {backend}")
+            run_cfg = with_group(with_group(base, "planner", planner), "sim", backend)
+            results[(backend, planner)] = run_episode(run_cfg, scene, int(cfg.seed))
+            progress.advance(task)
+
     result: dict = {}
     for backend in ("grid", "pybullet"):
-        run = run_episode(with_group(base, "sim", backend), scene, int(cfg.seed))
+        run = results[(backend, str(cfg.planner.name))]
         result[backend] = {
             "robot_steps_per_s": run.steps * run.robots / run.loop_s,
             "robot_steps_per_s_with_setup": run.steps * run.robots / run.wall_s,
@@ -45,14 +58,9 @@ def bench_episode_cli(cfg: DictConfig, steps: int | None, as_json: bool) -> dict
             "wall_s": run.wall_s,
             "coverage": run.coverage,
         }
-    plan_ms, grid_rate = {}, {}
-    for planner in cfg.bench.planners:
-        planner_cfg = with_group(with_group(base, "planner", str(planner)), "sim", "grid")
-        run = run_episode(planner_cfg, scene, int(cfg.seed))
-        plan_ms[str(planner)] = run.plan_ms_mean
-        grid_rate[str(planner)] = run.steps * run.robots / run.loop_s
-    result["plan_ms"] = plan_ms
-    result["grid_robot_steps_per_s_by_planner"] = grid_rate
+    grid_runs = {p: r for (b, p), r in results.items() if b == "grid"}
+    result["plan_ms"] = {p: r.plan_ms_mean for p, r in grid_runs.items()}
+    result["grid_robot_steps_per_s_by_planner"] = {p: r.steps * r.robots / r.loop_s for p, r in grid_runs.items()}
     _emit(result, as_json, f"ncm bench episode: {scene}, {cfg.bench.robots} robots, {steps} steps")
     return result
 
