@@ -106,7 +106,7 @@ def test_eval_bad_scene_is_one_line_and_writes_nothing(tmp_path):
 def test_bench_episode_json_has_the_figures():
     proc = ncm("bench", "episode", "--steps", "20", "--json")
     assert proc.returncode == 0, proc.stderr
-    result = json.loads(proc.stdout.strip().splitlines()[-1])
+    result = json.loads(proc.stdout)  # stdout is exactly one JSON object
     for backend in ("grid", "pybullet"):
         assert result[backend]["robot_steps_per_s"] > 0 and result[backend]["steps"] == 20
     assert set(result["plan_ms"]) == {"greedy", "voronoi", "mtsp", "coscan"}
