@@ -48,6 +48,23 @@ class Simulator(ABC):
     def close(self) -> None:
         """Release the backend's resources; the simulator may not be used afterwards."""
 
+    @abstractmethod
+    def _observe(self, bumped: np.ndarray) -> Observation:
+        """Depth images (when enabled) and poses of the current state."""
+
+    def _start_episode(self, poses: np.ndarray, seed: int) -> Observation:
+        """The end of every reset(): a fresh noise stream, the step counter, the first observation."""
+        self.poses = poses
+        self.motion = MotionModel(self.robot, seed)
+        self.step_count = 0
+        return self._observe(np.zeros(len(poses), dtype=bool))
+
+    def _commanded_motion(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The start of every step(): checked actions -> noisy (distance, rotation) per robot."""
+        if getattr(self, "motion", None) is None:
+            raise NcmError("call reset() before step()")
+        return self.motion.sample(check_actions(actions, len(self.poses)))
+
     def __enter__(self) -> "Simulator":
         return self
 

@@ -13,7 +13,7 @@ import numpy as np
 from omegaconf import DictConfig
 
 from ncm_cli.errors import NcmError
-from ncm_cli.sim.base import MotionModel, Simulator, check_actions, check_start_poses, padded_heights, wrap_angle
+from ncm_cli.sim.base import MotionModel, Simulator, check_start_poses, padded_heights, wrap_angle
 from ncm_cli.sim.raycast import HeightFieldCamera
 from ncm_cli.types import Observation, RobotSpec, Scene
 
@@ -48,16 +48,10 @@ class GridSimulator(Simulator):
             self._scene = scene  # keeps id(scene) from being reused while cached
         self.load_s = time.perf_counter() - t0
         check_clearance(scene, poses, self.robot.radius, self._world)
-        self.poses = poses
-        self.motion = MotionModel(self.robot, seed)
-        self.step_count = 0
-        return self._observe(np.zeros(len(poses), dtype=bool))
+        return self._start_episode(poses, seed)
 
     def step(self, actions: np.ndarray) -> Observation:
-        if self.motion is None:
-            raise NcmError("call reset() before step()")
-        actions = check_actions(actions, len(self.poses))
-        dist, dtheta = self.motion.sample(actions)
+        dist, dtheta = self._commanded_motion(actions)
         poses = self.poses.copy()
         bumped = np.zeros(len(poses), dtype=bool)
         radius = self.robot.radius

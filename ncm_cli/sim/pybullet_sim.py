@@ -33,7 +33,6 @@ from ncm_cli.errors import NcmError
 from ncm_cli.sim.base import (
     MotionModel,
     Simulator,
-    check_actions,
     check_start_poses,
     padded_heights,
     wrap_angle,
@@ -193,17 +192,11 @@ class PyBulletSimulator(Simulator):
         else:
             self.load_s = 0.0
         self._spawn_robots(poses)
-        self.poses = poses
-        self.motion = MotionModel(self.robot, seed)
-        self.step_count = 0
-        return self._observe(np.zeros(len(poses), dtype=bool))
+        return self._start_episode(poses, seed)
 
     def step(self, actions: np.ndarray) -> Observation:
-        if self.motion is None:
-            raise NcmError("call reset() before step()")
-        actions = check_actions(actions, len(self.poses))
         p, cid = self.p, self.client
-        dist, dtheta = self.motion.sample(actions)
+        dist, dtheta = self._commanded_motion(actions)
         duration = self.substeps / self.physics_hz
         start = self.poses.copy()
         heading = start[:, 2]
