@@ -11,7 +11,7 @@ cluster_downsample: 3     # map cells per side of the grid for k-means / tsp-tou
 tour: nearest             # nearest: nearest-neighbour tour (the authors'); tsp: OR-Tools open TSP
 tour_max_nodes: 12        # tsp only: cluster nodes in the tour (one FMM field each)
 tsp_solution_limit: 50    # tsp only: OR-Tools search, as in mtsp.yaml
-tsp_time_limit_ms: 30
+tsp_time_limit_ms: 1000  # safety limit only (see mtsp.yaml)
 tsp_first_solution: LOCAL_CHEAPEST_INSERTION
 tsp_metaheuristic: GREEDY_DESCENT
 replan_on_events: true    # the authors' triggers: a goal reached / no longer a frontier, one goal left

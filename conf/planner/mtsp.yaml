@@ -10,7 +10,7 @@ graph_downsample: 3       # map cells per side of the grid for node-to-node cost
 objective: minmax         # minmax: total + span_cost_coefficient * longest tour; sum: total only
 span_cost_coefficient: 100
 solution_limit: 50        # improving solutions the search may take (0: none); deterministic
-time_limit_ms: 50         # OR-Tools safety limit per plan; hitting it makes plans timing-dependent
+time_limit_ms: 1000       # OR-Tools safety limit only: the solution limit ends the search, so plans do not depend on machine load
 first_solution: LOCAL_CHEAPEST_INSERTION  # OR-Tools FirstSolutionStrategy (deterministic)
 metaheuristic: GREEDY_DESCENT       # stops at a local optimum (deterministic);
                                     # GUIDED_LOCAL_SEARCH improves tours but runs to the limits
