@@ -88,10 +88,6 @@ def _sweep_configs(planners: list[str], overrides: list[str]) -> list[DictConfig
     return configs
 
 
-def _not_yet(command: str, issue: str) -> None:
-    raise NcmError(f"`ncm {command}` is not yet available: {issue}")
-
-
 CFG_OPT = typer.Option(False, "--cfg", help="Print the composed config and exit.")
 
 
@@ -111,16 +107,10 @@ def eval_command(
     interrupted run (finished episodes are kept).
     """
     from ncm_cli.config import to_yaml
-    from ncm_cli.experiments import runio
     from ncm_cli.experiments.evaluate import run_eval, split_sweep
 
     given = _option_overrides(robots=robots, seed=seed, episodes=episodes, out=out) + list(overrides or [])
-    resume, given = split_sweep(given, "resume")
-    run_dir = None
-    if resume:
-        run_dir = Path(resume[0])
-        spec = runio.load_run_spec(run_dir, "eval")
-        given = [o for o in spec["overrides"] if not o.startswith("out=")] + [f"out={run_dir}"]
+    run_dir, given = _resume_overrides(given, "eval")
     if any(o.startswith("scene=") for o in given) and not any(o.startswith("scenes=") for o in given):
         given.append("scenes=null")  # `scene=X` means just that scene, not the default set
     planners, rest = split_sweep(given, "planner")
@@ -130,7 +120,7 @@ def eval_command(
     if cfg_only:
         typer.echo("\n---\n".join(to_yaml(c) for c in configs), nl=False)
         raise typer.Exit(0)
-    run_eval(configs, overrides=given, run_dir=run_dir, resuming=bool(resume))
+    run_eval(configs, overrides=given, run_dir=run_dir, resuming=run_dir is not None)
 
 
 @app.command("train")
@@ -160,31 +150,133 @@ def train_command(
     train_cli(cfg)
 
 
+def _resume_overrides(given: list[str], command: str) -> tuple[Path | None, list[str]]:
+    """``resume=<dir>``: the run dir and the overrides it was started with (its ``out=`` kept)."""
+    from ncm_cli.experiments import runio
+    from ncm_cli.experiments.evaluate import split_sweep
+
+    resume, given = split_sweep(given, "resume")
+    if not resume:
+        return None, given
+    if given:  # they would be ignored: a resumed run keeps the settings its episodes were run with
+        raise NcmError(f"resume= continues a run with its own settings; drop {' '.join(given)!r} (only --jobs may change)")
+    run_dir = Path(resume[0])
+    spec = runio.load_run_spec(run_dir, command)
+    return run_dir, [o for o in spec["overrides"] if not o.startswith("out=")] + [f"out={run_dir}"]
+
+
+def _default_scenes(given: list[str], scenes: str) -> list[str]:
+    """The command's own scene set unless the user named one (``scene=X`` means just X)."""
+    if any(o.startswith("scenes=") for o in given):
+        return given
+    if any(o.startswith("scene=") for o in given):
+        return given + ["scenes=null"]
+    return given + [f"scenes={scenes}"]
+
+
 @app.command("ablate")
 def ablate_command(
     overrides: Optional[List[str]] = OVERRIDES,
-    robots: Optional[int] = typer.Option(None, "--robots", "-n"),
-    seed: Optional[int] = typer.Option(None, "--seed"),
-    episodes: Optional[int] = typer.Option(None, "--episodes", "-e"),
-    out: Optional[Path] = typer.Option(None, "--out", "-o"),
+    robots: Optional[int] = typer.Option(None, "--robots", "-n", help="Robots per episode."),
+    seed: Optional[int] = typer.Option(None, "--seed", help="First seed."),
+    episodes: Optional[int] = typer.Option(None, "--episodes", "-e", help="Seeds per scene."),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", help="Run directory (default runs/ablate/<time>)."),
+    jobs: Optional[int] = typer.Option(None, "--jobs", "-j", help="Parallel worker processes."),
     cfg_only: bool = CFG_OPT,
 ) -> None:
-    """Evaluate the paper's ablations of the learned planner."""
-    _compose(overrides, robots=robots, seed=seed, episodes=episodes, out=out, show_cfg=cfg_only)
-    _not_yet("ablate", "the ablations need the learned planner (NeuralCoMapping issue)")
+    """Evaluate planner=ncm against its ablations (the paper's Table 4) on held-out scenes.
+
+    `ncm ablate affinity=geodesic` (or history=false, obstacle_resistance=false) runs the full
+    model and that variant only; with no such argument, the variants of `ablate.variants`.
+    `resume=<run dir>` continues an interrupted run.
+    """
+    from ncm_cli.config import compose, to_yaml
+    from ncm_cli.experiments.ablate import SELECTOR_KEYS, ablate_variants, run_ablate, split_selectors, variant_configs
+
+    given = _option_overrides(robots=robots, seed=seed, episodes=episodes, out=out) + list(overrides or [])
+    run_dir, given = _resume_overrides(given, "ablate")
+    named, rest = split_selectors(given)
+    for item in rest:
+        key = item.lstrip("+~").split("=", 1)[0]
+        if key == "planner" and item != "planner=ncm":
+            raise NcmError("ncm ablate evaluates planner=ncm and its variants; use ncm eval for other planners")
+        if key in {f"planner.{k}" for k in SELECTOR_KEYS}:
+            raise NcmError(f"{key} would change the full model too; name the variant as {key.split('.', 1)[1]}=... instead")
+    rest = [o for o in rest if o != "planner=ncm"]
+    probe = compose(rest + ["planner=ncm"])
+    if run_dir is None:  # the run keeps its scene set even if conf/ changes before a resume
+        given = _default_scenes(given, str(probe.ablate.scenes))
+        rest = _default_scenes(rest, str(probe.ablate.scenes))
+    base = compose(rest + ["planner=ncm"] + ([f"jobs={jobs}"] if jobs is not None else []))
+    _validate(base)
+    variants = ablate_variants(base, named)
+    configs, skipped = variant_configs(base, variants)
+    if cfg_only:
+        typer.echo("\n---\n".join(to_yaml(c) for c in configs), nl=False)
+        raise typer.Exit(0)
+    run_ablate(base, variants, configs, skipped, overrides=given, run_dir=run_dir, resuming=run_dir is not None)
+
+
+def _int_list(cfg: DictConfig, key: str) -> list[int]:
+    from omegaconf import ListConfig
+
+    value = OmegaConf.select(cfg, key)
+    if not isinstance(value, ListConfig) or not len(value) or any(
+        not isinstance(n, int) or isinstance(n, bool) or n < 1 for n in value
+    ):
+        raise NcmError(f"{key} must be a list of integers >= 1, e.g. {key}=[2,5,9]; got {value!r}")
+    return sorted(set(int(n) for n in value))
+
+
+def _name_list(cfg: DictConfig, key: str) -> list[str]:
+    from omegaconf import ListConfig
+
+    value = OmegaConf.select(cfg, key)
+    if not isinstance(value, ListConfig) or not len(value):
+        raise NcmError(f"{key} must be a list of planner names, e.g. {key}=[ncm,coscan]; got {value!r}")
+    return [str(v) for v in value]
 
 
 @app.command("generalize")
 def generalize_command(
     overrides: Optional[List[str]] = OVERRIDES,
-    seed: Optional[int] = typer.Option(None, "--seed"),
-    episodes: Optional[int] = typer.Option(None, "--episodes", "-e"),
-    out: Optional[Path] = typer.Option(None, "--out", "-o"),
+    seed: Optional[int] = typer.Option(None, "--seed", help="First seed."),
+    episodes: Optional[int] = typer.Option(None, "--episodes", "-e", help="Seeds per scene."),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", help="Run directory (default runs/generalize/<time>)."),
+    jobs: Optional[int] = typer.Option(None, "--jobs", "-j", help="Parallel worker processes."),
     cfg_only: bool = CFG_OPT,
 ) -> None:
-    """Evaluate a model trained with one robot count on other robot counts."""
-    _compose(overrides, seed=seed, episodes=episodes, out=out, show_cfg=cfg_only)
-    _not_yet("generalize", "generalisation runs need the learned planner (NeuralCoMapping issue)")
+    """Evaluate planners with other team sizes than the model was trained with (paper Table 5).
+
+    Robot counts come from `generalize.robots` (e.g. generalize.robots=[2,9]), planners from
+    `generalize.planners` or `planner=ncm,coscan`. `resume=<run dir>` continues a run.
+    """
+    from ncm_cli.config import compose, to_yaml
+    from ncm_cli.experiments import runio
+    from ncm_cli.experiments.evaluate import check_sweep, split_sweep
+    from ncm_cli.experiments.generalize import run_generalize, subrun_dir
+
+    given = _option_overrides(seed=seed, episodes=episodes, out=out) + list(overrides or [])
+    resume_dir, given = _resume_overrides(given, "generalize")
+    if any(o.startswith("robots=") for o in given):
+        raise NcmError("ncm generalize sweeps robot counts: give them as generalize.robots=[2,5,9], not robots=")
+    planners, rest = split_sweep(given, "planner")
+    probe = compose(rest)
+    planners = planners or _name_list(probe, "generalize.planners")
+    counts = _int_list(probe, "generalize.robots")
+    rest = _default_scenes(rest, str(probe.generalize.scenes))
+    run_dir = resume_dir or (Path(probe.out) if probe.out else runio.default_run_dir("generalize"))
+    rest = [o for o in rest if not o.startswith("out=")]
+    extra = [f"jobs={jobs}"] if jobs is not None else []
+    configs = {n: _sweep_configs(planners, rest + extra + [f"robots={n}", f"out={subrun_dir(run_dir, n)}"])
+               for n in counts}
+    if cfg_only:
+        typer.echo("\n---\n".join(to_yaml(c) for cs in configs.values() for c in cs), nl=False)
+        raise typer.Exit(0)
+    for sweep_configs in configs.values():  # every count fails fast, before anything is written
+        check_sweep(sweep_configs)
+    saved = [f"planner={','.join(planners)}", *rest, f"generalize.robots=[{','.join(map(str, counts))}]"]
+    run_generalize(configs, overrides=saved, run_dir=run_dir, resuming=resume_dir is not None)
 
 
 @app.command("replay")
@@ -293,8 +385,18 @@ def bench_plan_command(
     bench_plan_cli(cfg, as_json)
 
 
+def _terminate(signum, frame) -> None:
+    raise KeyboardInterrupt  # SIGTERM (kill, a batch scheduler) stops like Ctrl-C: runs say how to resume
+
+
 def main(argv: Optional[List[str]] = None) -> None:
     """Entry point: bad input -> one line on stderr and exit 2, never a traceback."""
+    import signal
+
+    from ncm_cli.experiments import runio
+
+    runio.COMMAND_LINE[:] = ["ncm", *(sys.argv[1:] if argv is None else argv)]
+    signal.signal(signal.SIGTERM, _terminate)
     try:
         result = app(args=argv, standalone_mode=False)
     except NcmError as exc:
@@ -309,6 +411,7 @@ def main(argv: Optional[List[str]] = None) -> None:
         typer.echo(f"ncm: error: {exc.format_message()}", err=True)
         sys.exit(EXIT_BAD_INPUT if exc.exit_code in (0, 1, 2) else exc.exit_code)
     except (typer.Abort, KeyboardInterrupt):
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
         typer.echo("ncm: interrupted", err=True)
         sys.exit(130)
     sys.exit(result if isinstance(result, int) else 0)

@@ -79,13 +79,29 @@ def test_bad_input_is_one_line_and_exit_2(args, needle):
     assert_one_line_error(ncm(*args), needle)
 
 
-@pytest.mark.parametrize("command", [("ablate",), ("generalize",)])
-def test_commands_of_later_issues_say_so(command):
-    assert_one_line_error(ncm(*command), "not yet available")
-
-
-def test_not_yet_available_still_validates_overrides():
-    assert_one_line_error(ncm("train", "sim=foo"), "unknown sim 'foo'")
+@pytest.mark.parametrize(
+    "args,needle",
+    [
+        (("ablate", "sim=foo"), "unknown sim 'foo'"),
+        (("ablate", "planner=coscan"), "evaluates planner=ncm"),
+        (("ablate", "history=maybe"), "takes true or false"),
+        (("ablate", "affinity=nope"), "planner.affinity='nope' is not valid"),
+        (("ablate", "resume=/nonexistent/run"), "is not an ncm ablate run"),
+        (("generalize", "robots=3"), "generalize.robots=[2,5,9]"),
+        (("generalize", "generalize.robots=[0]"), "generalize.robots must be a list of integers >= 1"),
+        (("generalize", "planner=nope"), "unknown planner 'nope'"),
+        (("generalize", "generalize.robots=5"), "generalize.robots must be a list"),
+        (("generalize", "generalize.planners=ncm"), "generalize.planners must be a list"),
+        (("ablate", "planner.history=false"), "name the variant as history="),
+        (("ablate", "affinity=neural"), "is the full model itself"),
+        (("ablate", "ablate.variants.correlation.checkpoint=/nonexistent.pt"), "/nonexistent.pt does not exist"),
+        (("eval", "resume=/nonexistent/run", "sim=grid"), "drop 'sim=grid'"),
+        (("eval", "planner=greedy", "planner.label=a_b"), "planner label 'a_b'"),
+        (("train", "sim=foo"), "unknown sim 'foo'"),
+    ],
+)
+def test_experiment_commands_reject_bad_input_in_one_line(args, needle):
+    assert_one_line_error(ncm(*args), needle)
 
 
 def test_replay_of_a_missing_log_is_one_line(tmp_path):

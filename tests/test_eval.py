@@ -111,3 +111,24 @@ def test_bench_episode_json_has_the_figures():
         assert result[backend]["robot_steps_per_s"] > 0 and result[backend]["steps"] == 20
     assert set(result["plan_ms"]) == {"greedy", "voronoi", "mtsp", "coscan"}
     assert all(ms > 0 for ms in result["plan_ms"].values())
+
+
+def test_sigterm_stops_eval_like_ctrl_c_and_says_how_to_resume(tmp_path):
+    import signal
+    import time
+
+    out = tmp_path / "run"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "ncm_cli.cli", "eval", "sim=grid", "planner=greedy", "scene=procedural:mp3d-large:0",
+         "log.mcap=false", "--out", str(out)],
+        stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+    )
+    deadline = time.time() + 60
+    while not (out / "run.yaml").is_file() and time.time() < deadline:  # the run has started
+        time.sleep(0.1)
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGTERM)
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130, stderr
+    assert f"resume with `ncm eval resume={out}`" in stderr.replace("\n", "")
+    assert "Traceback" not in stderr

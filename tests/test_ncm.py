@@ -389,3 +389,34 @@ def test_bench_plan_reports_the_three_figures():
     assert set(out["plan_ms"]) == set(out["plan_cpu_ms"]) == {"ncm_network", "ncm_total", "coscan"}
     assert all(v > 0 for v in out["plan_ms"].values())
     assert out["snapshot"]["frontier_nodes"] == 20 and out["snapshot"]["robots"] == 3
+
+
+# --------------------------------------------------------------------------- the bundled model
+
+
+def test_bundled_model_is_the_default_and_fits_the_default_config(base_cfg):
+    """`planner=ncm` loads ncm_default.pt; the training config shipped beside it has the same
+    planner settings as conf/planner/ncm.yaml (the graph inputs a model must be used with)."""
+    import yaml
+
+    planner = make_planner(base_cfg.planner)
+    assert ncm_io.DEFAULT_MODEL.is_file() and planner.actor.mgnn is not None
+    models = ncm_io.DEFAULT_MODEL.parent
+    trained = yaml.safe_load((models / "ncm_default.config.yaml").read_text())
+    assert trained["planner"]["name"] == "ncm"
+    for key in ("affinity", "history", "type_encoding", "hidden", "init_dims", "blocks", "heads", "edge_hidden",
+                "dist_embed", "norm", "sinkhorn_iters", "sinkhorn_scale", "history_cell_m", "dist_scale_m",
+                "dist_clip", "history_downsample", "history_fields_max", "plan_every", "replan_on_events"):
+        assert trained["planner"][key] == base_cfg.planner[key], key
+    for scene in trained["train"]["scenes"].split(";"):
+        assert "shared" not in scene  # trained on procedural scenes only
+    doc = (models / "ncm_default.md").read_text()
+    for line in yaml.safe_load((models / "ncm_default.commands.yaml").read_text()):
+        assert line["command"] in doc  # the doc names every command of the run
+
+
+def test_bundled_model_completes_an_episode():
+    from ncm_cli.episode import run_episode
+
+    result = run_episode(compose(["sim=grid", "planner=ncm"]), "procedural:small:3", seed=0)
+    assert result.done_reason == "complete" and result.coverage >= 0.95, result

@@ -216,6 +216,10 @@ def test_tiny_training_run_then_resume(tmp_path):
     assert second["counters"]["update"] == 2
     changed = any(not torch.equal(first["actor"][k], second["actor"][k]) for k in first["actor"])
     assert changed
+    import yaml
+
+    history = yaml.safe_load((run / "commands.yaml").read_text())
+    assert [h["first_update"] for h in history] == [1, 2]  # every invocation, in order
 
 
 @pytest.mark.slow

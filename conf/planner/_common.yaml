@@ -1,4 +1,6 @@
 # Shared by every planner (each planner file includes this first).
+label: null                   # the planner's name in results and logs; null: its `name`
+                              # (`ncm ablate` labels its variants ncm-geodesic, ncm-no-history, ...)
 plan_every: 25                # steps per planning cycle (global planning)
 # Local planner: FMM from the goal with the obstacle-resistant cost
 #   D_r <- D_r / (eps + min(tau, D_o) * lambda_o)   (D_o: distance to obstacles, cells)

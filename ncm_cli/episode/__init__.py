@@ -20,7 +20,7 @@ from ncm_cli.frontiers import extract_frontiers, is_frontier
 from ncm_cli.geodesic import GeodesicOracle, GeodesicSettings
 from ncm_cli.local_planner import LocalPlanner
 from ncm_cli.mapping import Mapper
-from ncm_cli.planners import make_planner
+from ncm_cli.planners import make_planner, planner_label
 from ncm_cli.planners.base import PlanningContext, ReplanEvents
 from ncm_cli.scene import ground_truth_open, load_scene, sample_start_poses, scene_bin
 from ncm_cli.sim import make_simulator
@@ -237,7 +237,7 @@ def run_episode(cfg: DictConfig, scene_spec: str, seed: int, observer: EpisodeOb
         scene=scene.name,
         area_m2=round(truth_cells * cell_area, 2),
         size_bin=scene_bin(scene),
-        planner=str(cfg.planner.name),
+        planner=planner_label(cfg.planner),
         robots=n,
         seed=int(seed),
         sim=str(cfg.sim.name),

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import multiprocessing
+import re
 from collections import defaultdict
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
@@ -16,6 +17,7 @@ from rich.table import Table
 from ncm_cli.config import to_yaml
 from ncm_cli.errors import NcmError
 from ncm_cli.experiments import runio
+from ncm_cli.planners.registry import planner_label
 
 EPISODE_COLUMNS = [
     "scene", "area_m2", "size_bin", "planner", "robots", "seed", "sim", "steps", "coverage", "done_reason",
@@ -35,7 +37,7 @@ def _episode_job(cfg_container: dict, scene_spec: str, seed: int, run_dir: str |
 
     cfg = OmegaConf.create(cfg_container)
     if run_dir is not None and cfg.log.mcap:
-        log_path = episode_log_path(Path(run_dir), scene_spec, str(cfg.planner.name), seed)
+        log_path = episode_log_path(Path(run_dir), scene_spec, planner_label(cfg.planner), seed)
         result = run_logged_episode(cfg, scene_spec, seed, log_path)
     else:
         result = run_episode(cfg, scene_spec, seed)
@@ -44,21 +46,45 @@ def _episode_job(cfg_container: dict, scene_spec: str, seed: int, run_dir: str |
     return row
 
 
-def run_eval(configs: list[DictConfig], overrides: list[str], run_dir: Path | None, resuming: bool) -> Path:
-    """Run the sweep of ``configs`` (one per planner) and write the run directory."""
+LABEL_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9.+-]*")
+
+
+def check_sweep(configs: list[DictConfig]) -> list[str]:
+    """The scene specs of a sweep, after failing fast (before any worker starts or any file is
+    written) on a scene that cannot load, a planner that cannot be built (e.g. a missing model),
+    and planner labels that clash or cannot name a log file."""
     from ncm_cli.planners import make_planner
     from ncm_cli.scene import load_scene, resolve_scene_set
 
+    base = configs[0]
+    labels = [planner_label(c.planner) for c in configs]
+    for label in labels:
+        if not LABEL_PATTERN.fullmatch(label):
+            raise NcmError(f"planner label {label!r} must be letters, digits, '.', '+' or '-' (it names log files)")
+    if len(set(labels)) != len(labels):
+        raise NcmError(f"two planners of one sweep share the label {labels!r}; give them distinct planner.label values")
+    scene_specs = resolve_scene_set(str(base.scenes if base.scenes else base.scene))
+    for spec in scene_specs:
+        load_scene(spec, base)
+    for cfg in configs:
+        make_planner(cfg.planner)
+    return scene_specs
+
+
+def run_eval(configs: list[DictConfig], overrides: list[str], run_dir: Path | None, resuming: bool,
+             command: str = "eval", resume_hint: str | None = None) -> Path:
+    """Run the sweep of ``configs`` (one per planner label) and write the run directory.
+
+    ``command`` names the run in its run.yaml (``ncm <command> resume=<dir>`` continues it) and
+    in the messages (``resume_hint``: another command line to print for resuming); ``ncm ablate``
+    and ``ncm generalize`` run their sweeps through here."""
     console = Console(stderr=True)
     base = configs[0]
     run_dir = Path(run_dir) if run_dir is not None else (
-        Path(base.out) if base.out else runio.default_run_dir("eval")
+        Path(base.out) if base.out else runio.default_run_dir(command)
     )
-    scene_specs = resolve_scene_set(str(base.scenes if base.scenes else base.scene))
-    for spec in scene_specs:  # fail fast, before any worker starts, on a scene that cannot load
-        load_scene(spec, base)
-    for cfg in configs:  # ... and on a planner that cannot be built (e.g. a missing model)
-        make_planner(cfg.planner)
+    scene_specs = check_sweep(configs)
+    labels = [planner_label(c.planner) for c in configs]
     seeds = [int(base.seed) + k for k in range(int(base.episodes))]
 
     rows: list[dict] = []
@@ -71,14 +97,14 @@ def run_eval(configs: list[DictConfig], overrides: list[str], run_dir: Path | No
         for cfg in configs
         for spec in scene_specs
         for seed in seeds
-        if (spec, str(cfg.planner.name), seed) not in done
+        if (spec, planner_label(cfg.planner), seed) not in done
     ]
     if not resuming:
-        runio.save_run_spec(run_dir, "eval", overrides, {"planners": [str(c.planner.name) for c in configs]})
+        runio.save_run_spec(run_dir, command, overrides, {"planners": labels})
         runio.atomic_write_text(run_dir / "config.yaml", "\n---\n".join(to_yaml(c) for c in configs))
     total = len(jobs) + len(done)
     console.print(
-        f"[bold]ncm eval[/]: {len(scene_specs)} scene(s) x {len(seeds)} seed(s) x {len(configs)} planner(s) "
+        f"[bold]ncm {command}[/]: {len(scene_specs)} scene(s) x {len(seeds)} seed(s) x {len(configs)} planner(s) "
         f"= {total} episodes ({len(done)} already done) -> {run_dir}"
     )
 
@@ -92,12 +118,12 @@ def run_eval(configs: list[DictConfig], overrides: list[str], run_dir: Path | No
             workers = min(int(base.jobs), max(1, len(jobs)))
             if workers <= 1:
                 for cfg, spec, seed in jobs:
-                    progress.update(task, description=f"{cfg.planner.name} {Path(spec).name} s{seed}")
+                    progress.update(task, description=f"{planner_label(cfg.planner)} {Path(spec).name} s{seed}")
                     record(_episode_job(OmegaConf.to_container(cfg, resolve=True), spec, seed, str(run_dir)))
                     progress.advance(task)
             else:
-                context = multiprocessing.get_context("spawn")
-                with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+                pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+                try:
                     pending = {
                         pool.submit(_episode_job, OmegaConf.to_container(cfg, resolve=True), spec, seed, str(run_dir))
                         for cfg, spec, seed in jobs
@@ -107,16 +133,32 @@ def run_eval(configs: list[DictConfig], overrides: list[str], run_dir: Path | No
                         for future in finished:
                             record(future.result())
                             progress.advance(task)
+                except BaseException:
+                    stop_pool(pool)
+                    raise
+                pool.shutdown(wait=True)
     except KeyboardInterrupt:
-        console.print(f"interrupted: {len(rows)} episode(s) kept; resume with `ncm eval resume={run_dir}`")
+        hint = resume_hint or f"ncm {command} resume={run_dir}"
+        console.print(f"interrupted: {len(rows)} episode(s) kept; resume with `{hint}`")
         raise
 
     summary = summarise(rows)
     runio.write_json(run_dir / "summary.json", summary)
     runio.atomic_write_text(run_dir / "summary.md", summary_markdown(summary))
-    Console(width=max(Console().width, 110)).print(summary_table(summary))
+    Console(width=max(Console().width, 110)).print(summary_table(summary, f"ncm {command}: mean over episodes"))
     console.print(f"wrote {episodes_csv}, {run_dir / 'summary.md'}, {run_dir / 'summary.json'}")
     return run_dir
+
+
+def stop_pool(pool: ProcessPoolExecutor) -> None:
+    """Stop now: drop queued jobs and end the running ones (finished rows are already written).
+    ``shutdown`` alone would wait for every running episode."""
+    processes = list(getattr(pool, "_processes", {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        process.terminate()
+    for process in processes:
+        process.join(timeout=10)
 
 
 def _progress(console: Console) -> Progress:
@@ -131,22 +173,28 @@ def _progress(console: Console) -> Progress:
     )
 
 
-def summarise(rows: list[dict]) -> dict:
-    """One row per (size bin, planner): mean coverage %, mean steps and the % change in steps
-    against the best other planner of the run in that bin (the layout of the paper's tables)."""
-    groups: dict[tuple[str, str], list[dict]] = defaultdict(list)
+def group_means(rows: list[dict], key) -> dict:
+    """``key(row)`` -> mean coverage %, mean steps, complete count and mean plan ms of its rows."""
+    groups: dict = defaultdict(list)
     for row in rows:
-        groups[(str(row["size_bin"]), str(row["planner"]))].append(row)
-    means = {
-        key: {
+        groups[key(row)].append(row)
+    return {
+        k: {
             "episodes": len(items),
             "coverage_pct": float(np.mean([float(r["coverage"]) for r in items]) * 100.0),
             "steps": float(np.mean([float(r["steps"]) for r in items])),
             "complete": int(sum(r["done_reason"] == "complete" for r in items)),
             "plan_ms": float(np.mean([float(r["plan_ms_mean"]) for r in items])),
         }
-        for key, items in groups.items()
+        for k, items in groups.items()
     }
+
+
+def summarise(rows: list[dict]) -> dict:
+    """One row per (size bin, planner): mean coverage %, mean steps and the % change in steps
+    against the best other planner of the run in that bin (the layout of the paper's tables);
+    and the same means per (scene, planner) under ``scenes``."""
+    means = group_means(rows, lambda r: (str(r["size_bin"]), str(r["planner"])))
     table = []
     bins = sorted({b for b, _ in means}, key=lambda b: (BIN_ORDER.index(b) if b in BIN_ORDER else 99, b))
     for size_bin in bins:
@@ -157,7 +205,18 @@ def summarise(rows: list[dict]) -> dict:
             best_other = min(others) if others else None
             change = (entry["steps"] - best_other) / best_other * 100.0 if best_other else None
             table.append({"size_bin": size_bin, "planner": planner, **entry, "steps_change_pct_vs_best_other": change})
-    return {"rows": table, "episodes": len(rows)}
+    names = {str(r.get("scene_spec") or r["scene"]): str(r["scene"]) for r in rows}
+    per_scene = group_means(rows, lambda r: (str(r.get("scene_spec") or r["scene"]), str(r["size_bin"]), str(r["planner"])))
+    scenes = [
+        {"scene": names[spec], "scene_spec": spec, "size_bin": size_bin, "planner": planner, **entry}
+        for (spec, size_bin, planner), entry in sorted(per_scene.items(), key=lambda kv: (_natural(kv[0][0]), kv[0][2]))
+    ]
+    return {"rows": table, "scenes": scenes, "episodes": len(rows)}
+
+
+def _natural(text: str) -> list:
+    """Sort key that puts procedural:small:2 before procedural:small:10."""
+    return [int(part) if part.isdigit() else part for part in re.split(r"(\d+)", text)]
 
 
 def summary_markdown(summary: dict) -> str:
@@ -171,11 +230,23 @@ def summary_markdown(summary: dict) -> str:
             f"| {r['size_bin']} | {r['planner']} | {r['episodes']} | {r['complete']} | {r['coverage_pct']:.1f} "
             f"| {r['steps']:.1f} | {change} | {r['plan_ms']:.1f} |"
         )
+    lines += [
+        "",
+        "Per scene:",
+        "",
+        "| scene | size bin | planner | episodes | complete | coverage % | steps |",
+        "|---|---|---|---:|---:|---:|---:|",
+    ]
+    for r in summary.get("scenes", []):
+        lines.append(
+            f"| {r['scene']} | {r['size_bin']} | {r['planner']} | {r['episodes']} | {r['complete']} "
+            f"| {r['coverage_pct']:.1f} | {r['steps']:.1f} |"
+        )
     return "\n".join(lines) + "\n"
 
 
-def summary_table(summary: dict) -> Table:
-    table = Table(title="ncm eval: mean over episodes")
+def summary_table(summary: dict, title: str = "ncm eval: mean over episodes") -> Table:
+    table = Table(title=title)
     for column in ("size bin", "planner", "episodes", "complete", "coverage %", "steps", "vs best other", "plan ms"):
         table.add_column(column, justify="left" if column in ("size bin", "planner") else "right")
     for r in summary["rows"]:

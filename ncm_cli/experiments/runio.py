@@ -17,6 +17,7 @@ import yaml
 from ncm_cli.errors import NcmError
 
 RUN_FILE = "run.yaml"  # the overrides a run was composed from; its presence marks a run dir
+COMMAND_LINE: list[str] = []  # ``ncm ...`` as typed, set by the CLI entry point (empty when called from Python)
 
 
 def atomic_write(path: Path, write: Callable[[IO], None], binary: bool = False) -> None:

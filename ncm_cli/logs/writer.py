@@ -49,6 +49,7 @@ from mcap_protobuf.schema import register_schema
 from omegaconf import DictConfig, OmegaConf
 
 from ncm_cli.logs import schema as S
+from ncm_cli.planners.registry import planner_label
 from ncm_cli.types import FREE as SCENE_FREE
 from ncm_cli.types import WALL as SCENE_WALL
 from ncm_cli.types import Assignment, FrontierSet, GridGeometry, Observation, OccupancyMap, Scene
@@ -412,7 +413,7 @@ class McapEpisodeLogger:
             },
             "scene_spec": self.scene_spec,
             "seed": self.seed,
-            "planner": str(cfg.planner.name),
+            "planner": planner_label(cfg.planner),
             "robots": self._n,
             "sim": str(cfg.sim.name),
             "time_step_s": self.dt,

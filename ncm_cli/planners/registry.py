@@ -35,3 +35,9 @@ def make_planner(cfg_planner: DictConfig) -> GlobalPlanner:
     if cls is None:
         raise NcmError(f"unknown planner {name!r}; valid planners: {', '.join(sorted(PLANNERS))}")
     return cls(cfg_planner)
+
+
+def planner_label(cfg_planner: DictConfig) -> str:
+    """The name results, tables and logs give this planner: ``label`` if set, else ``name``."""
+    label = cfg_planner.get("label")
+    return str(label) if label not in (None, "") else str(cfg_planner.get("name"))

@@ -196,9 +196,15 @@ class RolloutPool:
                     on_done(results[futures[future]])
         return results  # type: ignore[return-value]
 
-    def close(self) -> None:
+    def close(self, now: bool = False) -> None:
+        """Shut the workers down; ``now`` (an interrupt): end running episodes instead of waiting."""
         if self._pool is not None:
-            self._pool.shutdown(wait=True, cancel_futures=True)
+            if now:
+                from ncm_cli.experiments.evaluate import stop_pool
+
+                stop_pool(self._pool)
+            else:
+                self._pool.shutdown(wait=True, cancel_futures=True)
             self._pool = None
 
 

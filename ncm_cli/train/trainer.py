@@ -152,6 +152,7 @@ class Trainer:
         start = int(self.counters["update"])
         self.run_dir.mkdir(parents=True, exist_ok=True)
         runio.atomic_write_text(self.run_dir / "config.yaml", to_yaml(self.cfg))
+        record_command(self.run_dir, start + 1)
         console.print(
             f"[bold]ncm train[/]: updates {start + 1}..{total}, {self.t.episodes_per_update} episodes/update on "
             f"{self.workers} worker(s), {len(self.specs)} training scene(s), {self.cfg.robots} robots, "
@@ -167,6 +168,7 @@ class Trainer:
             TimeElapsedColumn(), TextColumn("eta"), TimeRemainingColumn(), TextColumn("{task.fields[info]}"),
             console=console, transient=False,
         )
+        interrupted = False
         try:
             with progress:
                 updates_task = progress.add_task("updates", total=total, completed=start, info="")
@@ -179,13 +181,14 @@ class Trainer:
                                         self.counters, self.cfg)
                     progress.console.print(_line(row))
         except KeyboardInterrupt:
+            interrupted = True
             console.print(
                 f"interrupted after update {self.counters['update']}; continue with "
                 f"`ncm train resume={self.run_dir}` (from the last checkpoint)"
             )
             raise
         finally:
-            pool.close()
+            pool.close(now=interrupted)
         console.print(f"wrote {self.run_dir / METRICS_FILE}, {self.run_dir / CHECKPOINT_FILE}, {self.run_dir / 'model.pt'}")
         return self.run_dir
 
@@ -258,6 +261,31 @@ def _line(row: dict) -> str:
         elif value is not None:
             parts.append(f"{label} {value}")
     return "  ".join(parts)
+
+
+COMMANDS_FILE = "commands.yaml"
+
+
+def record_command(run_dir: Path, first_update: int) -> None:
+    """Append this invocation to ``commands.yaml``: a run resumed with changed overrides (e.g. a
+    new ``train.scenes``) keeps the exact sequence of commands that produced its model. The file
+    is only ever appended to, so notes written into it by hand stay."""
+    import shlex
+    from datetime import datetime, timezone
+
+    import yaml
+
+    argv = runio.COMMAND_LINE
+    entry = {
+        "command": shlex.join(argv) if argv else "(called from Python, not the ncm command line)",
+        "first_update": int(first_update),
+        "started_utc": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
+    }
+    path = Path(run_dir) / COMMANDS_FILE
+    before = path.read_text(encoding="utf-8") if path.is_file() else ""
+    if before and not before.endswith("\n"):
+        before += "\n"
+    runio.atomic_write_text(path, before + yaml.safe_dump([entry], sort_keys=False))
 
 
 def train_cli(cfg: DictConfig | None, resume_dir: Path | None = None, overrides: list[str] | None = None) -> Path:

@@ -1,0 +1,7 @@
+# Updates 1-33 ran before ncm train recorded its commands here; these two entries were written
+# by hand from the run's stored configs (see the git history of config.yaml).
+- command: ncm train out=runs/train/ncm-default train.save_every=1
+  first_update: 1
+  note: continued with `ncm train resume=runs/train/ncm-default` (same config) up to update 33
+- command: ncm train resume=runs/train/ncm-default train.scenes=procedural:small,middle,large,mp3d-small,mp3d-middle:1000-1999
+  first_update: 34

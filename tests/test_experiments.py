@@ -1,0 +1,150 @@
+"""`ncm ablate` and `ncm generalize`: end to end on a small procedural scene."""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from ncm_cli.config import compose
+from ncm_cli.errors import NcmError
+from ncm_cli.experiments.evaluate import run_eval
+from ncm_cli.ncm.io import save_model
+from ncm_cli.ncm.planner import actor_from_cfg
+
+FAST = ["sim=grid", "scenes=procedural:small:0", "log.mcap=false"]
+
+
+def ncm(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "ncm_cli.cli", *args], capture_output=True, text=True, timeout=600)
+
+
+def rows_of(run_dir: Path) -> list[dict]:
+    with open(run_dir / "episodes.csv", newline="") as handle:
+        return list(csv.DictReader(handle))
+
+
+def test_ablate_runs_the_variants_that_have_a_model_and_names_the_others(tmp_path):
+    out = tmp_path / "ablate"
+    proc = ncm("ablate", *FAST, "--out", str(out))
+    assert proc.returncode == 0, proc.stderr
+    rows = rows_of(out)
+    assert {r["planner"] for r in rows} == {"ncm", "ncm-geodesic", "ncm-no-resistance"}
+    result = json.loads((out / "ablation.json").read_text())
+    by_variant = {v["variant"]: v for v in result["variants"]}
+    assert set(by_variant) == {"full", "geodesic", "no-resistance"}
+    steps = {r["planner"]: float(r["steps"]) for r in rows}
+    full = steps["ncm"]
+    for variant in by_variant.values():
+        assert variant["steps"] == steps[variant["planner"]]
+        assert variant["steps_change_pct_vs_full"] == pytest.approx((variant["steps"] - full) / full * 100.0)
+    assert by_variant["geodesic"]["paper_steps_change_pct_vs_full"] == pytest.approx((785.5 - 661.7) / 661.7 * 100.0)
+    skipped = " ".join(result["skipped"])
+    assert "ncm train planner.affinity=correlation" in skipped and "ncm train planner.history=false" in skipped
+    assert "| geodesic |" in (out / "ablation.md").read_text()
+
+
+def test_ablate_resumes_without_rerunning(tmp_path):
+    out = tmp_path / "ablate"
+    proc = ncm("ablate", "obstacle_resistance=false", "sim=grid", "scene=procedural:small:1", "log.mcap=false",
+               "--out", str(out))
+    assert proc.returncode == 0, proc.stderr
+    before = (out / "episodes.csv").read_text()
+    rows = rows_of(out)
+    rows_kept = [r for r in rows if r["planner"] == "ncm"]
+    (out / "episodes.csv").write_text(before.splitlines()[0] + "\n" + "\n".join(
+        line for line in before.splitlines()[1:] if ",ncm," in line) + "\n")  # as if killed after one episode
+    proc = ncm("ablate", f"resume={out}")
+    assert proc.returncode == 0, proc.stderr
+    assert "(1 already done)" in proc.stderr
+    again = rows_of(out)
+    assert [r for r in again if r["planner"] == "ncm"] == rows_kept
+    assert {r["planner"] for r in again} == {"ncm", "ncm-no-resistance"}
+    assert {r["scene_spec"] for r in again} == {"procedural:small:1"}
+
+
+def test_ablate_runs_a_variant_once_its_checkpoint_is_given(tmp_path):
+    model = tmp_path / "no_history.pt"
+    save_model(actor_from_cfg(compose(["planner=ncm", "planner.history=false"]).planner), model)
+    out = tmp_path / "ablate"
+    proc = ncm("ablate", "history=false", *FAST, f"ablate.variants.no-history.checkpoint={model}", "--out", str(out))
+    assert proc.returncode == 0, proc.stderr
+    assert {r["planner"] for r in rows_of(out)} == {"ncm", "ncm-no-history"}
+    # Named on the command line but without a fitting model: an error, not a silent skip.
+    proc = ncm("ablate", "affinity=correlation", *FAST, "--out", str(tmp_path / "bad"))
+    assert proc.returncode == 2 and "ablate variant correlation needs its own model" in proc.stderr, proc.stderr
+    assert "ncm train planner.affinity=correlation" in proc.stderr
+    assert not (tmp_path / "bad").exists()  # nothing written before the checks pass
+
+
+def test_generalize_runs_one_eval_per_team_size_and_resumes(tmp_path):
+    out = tmp_path / "gen"
+    args = ("generalize", "planner=coscan,ncm", "generalize.robots=[2,4]", *FAST, "--out", str(out))
+    proc = ncm(*args)
+    assert proc.returncode == 0, proc.stderr
+    table = json.loads((out / "generalize.json").read_text())["rows"]
+    assert {(r["robots"], r["planner"]) for r in table} == {(n, p) for n in (2, 4) for p in ("coscan", "ncm")}
+    for n in (2, 4):
+        rows = rows_of(out / f"robots-{n}")
+        assert {int(r["robots"]) for r in rows} == {n}
+        for r in rows:
+            entry = next(t for t in table if t["robots"] == n and t["planner"] == r["planner"])
+            assert entry["steps"] == float(r["steps"])
+    before = {n: (out / f"robots-{n}" / "episodes.csv").read_text() for n in (2, 4)}
+    proc = ncm("generalize", f"resume={out}")
+    assert proc.returncode == 0, proc.stderr
+    assert "(2 already done)" in proc.stderr
+    assert {n: (out / f"robots-{n}" / "episodes.csv").read_text() for n in (2, 4)} == before
+
+
+def test_one_sweep_cannot_hold_two_planners_with_the_same_label(tmp_path):
+    configs = [compose(FAST + ["planner=greedy", "planner.label=x"]), compose(FAST + ["planner=coscan", "planner.label=x"])]
+    with pytest.raises(NcmError, match="share the label"):
+        run_eval(configs, overrides=[], run_dir=tmp_path, resuming=False)
+
+
+def test_the_label_names_the_planner_in_results():
+    from ncm_cli.episode import run_episode
+
+    result = run_episode(compose(FAST + ["planner=greedy", "planner.label=greedy-test"]), "procedural:small:0", seed=0)
+    assert result.planner == "greedy-test"
+    assert np.isfinite(result.steps)
+
+
+def test_summary_has_a_table_per_scene(tmp_path):
+    out = tmp_path / "eval"
+    proc = ncm("eval", "planner=greedy", "sim=grid", "scenes=procedural:small:2,10", "log.mcap=false",
+               "--out", str(out))
+    assert proc.returncode == 0, proc.stderr
+    scenes = json.loads((out / "summary.json").read_text())["scenes"]
+    assert [s["scene_spec"] for s in scenes] == ["procedural:small:2", "procedural:small:10"]
+    steps = {r["scene_spec"]: float(r["steps"]) for r in rows_of(out)}
+    assert all(s["steps"] == steps[s["scene_spec"]] for s in scenes)
+    assert "| procedural-small-10 | small | greedy | 1 |" in (out / "summary.md").read_text()
+
+
+def test_sigterm_stops_parallel_workers_promptly(tmp_path):
+    import signal
+    import time
+
+    out = tmp_path / "run"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "ncm_cli.cli", "eval", "sim=grid", "planner=greedy", "scenes=procedural:mp3d-large:0-3",
+         "log.mcap=false", "--jobs", "2", "--out", str(out)],
+        stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+    )
+    deadline = time.time() + 60
+    while not (out / "run.yaml").is_file() and time.time() < deadline:
+        time.sleep(0.1)
+    time.sleep(2.0)
+    proc.send_signal(signal.SIGTERM)
+    sent = time.time()
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130, stderr
+    assert time.time() - sent < 10  # four mp3d-large episodes would take far longer
+    assert "resume with" in stderr and "Traceback" not in stderr
