@@ -190,21 +190,27 @@ def group_means(rows: list[dict], key) -> dict:
     }
 
 
+def compare_within(means: dict, group_name: str, order=None) -> list[dict]:
+    """Rows of ``means`` {(group, planner): entry}, groups in ``order`` and planners by name, each
+    with its % change in steps against the best other planner of its group."""
+    table = []
+    for group in sorted({g for g, _ in means}, key=order):
+        planners = sorted(p for g, p in means if g == group)
+        for planner in planners:
+            entry = means[(group, planner)]
+            others = [means[(group, p)]["steps"] for p in planners if p != planner]
+            best_other = min(others) if others else None
+            change = (entry["steps"] - best_other) / best_other * 100.0 if best_other else None
+            table.append({group_name: group, "planner": planner, **entry, "steps_change_pct_vs_best_other": change})
+    return table
+
+
 def summarise(rows: list[dict]) -> dict:
     """One row per (size bin, planner): mean coverage %, mean steps and the % change in steps
     against the best other planner of the run in that bin (the layout of the paper's tables);
     and the same means per (scene, planner) under ``scenes``."""
     means = group_means(rows, lambda r: (str(r["size_bin"]), str(r["planner"])))
-    table = []
-    bins = sorted({b for b, _ in means}, key=lambda b: (BIN_ORDER.index(b) if b in BIN_ORDER else 99, b))
-    for size_bin in bins:
-        planners = sorted(p for b, p in means if b == size_bin)
-        for planner in planners:
-            entry = means[(size_bin, planner)]
-            others = [means[(size_bin, p)]["steps"] for p in planners if p != planner]
-            best_other = min(others) if others else None
-            change = (entry["steps"] - best_other) / best_other * 100.0 if best_other else None
-            table.append({"size_bin": size_bin, "planner": planner, **entry, "steps_change_pct_vs_best_other": change})
+    table = compare_within(means, "size_bin", lambda b: (BIN_ORDER.index(b) if b in BIN_ORDER else 99, b))
     names = {str(r.get("scene_spec") or r["scene"]): str(r["scene"]) for r in rows}
     per_scene = group_means(rows, lambda r: (str(r.get("scene_spec") or r["scene"]), str(r["size_bin"]), str(r["planner"])))
     scenes = [

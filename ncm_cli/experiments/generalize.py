@@ -14,7 +14,7 @@ from pathlib import Path
 from omegaconf import DictConfig
 
 from ncm_cli.experiments import runio
-from ncm_cli.experiments.evaluate import group_means, run_eval
+from ncm_cli.experiments.evaluate import compare_within, group_means, run_eval
 
 
 def subrun_dir(run_dir: Path, robots: int) -> Path:
@@ -22,17 +22,7 @@ def subrun_dir(run_dir: Path, robots: int) -> Path:
 
 
 def generalize_table(rows: list[dict]) -> list[dict]:
-    means = group_means(rows, lambda r: (int(r["robots"]), str(r["planner"])))
-    table = []
-    for robots in sorted({n for n, _ in means}):
-        planners = sorted(p for n, p in means if n == robots)
-        for planner in planners:
-            entry = means[(robots, planner)]
-            others = [means[(robots, p)]["steps"] for p in planners if p != planner]
-            best = min(others) if others else None
-            change = (entry["steps"] - best) / best * 100.0 if best else None
-            table.append({"robots": robots, "planner": planner, **entry, "steps_change_pct_vs_best_other": change})
-    return table
+    return compare_within(group_means(rows, lambda r: (int(r["robots"]), str(r["planner"]))), "robots")
 
 
 def generalize_markdown(table: list[dict]) -> str:

@@ -173,7 +173,7 @@ train:
   updates: 1000
   save_every: 1
   init: null
-  learner_threads: null
+  learner_threads: 2
   reward_step: -0.015
   reward_area: 0.005
   epochs: 4

@@ -5,3 +5,6 @@
   note: continued with `ncm train resume=runs/train/ncm-default` (same config) up to update 33
 - command: ncm train resume=runs/train/ncm-default train.scenes=procedural:small,middle,large,mp3d-small,mp3d-middle:1000-1999
   first_update: 34
+- command: ncm train resume=runs/train/ncm-default train.learner_threads=2
+  first_update: 41
+  started_utc: '2026-12-13T01:00:43Z'

@@ -167,13 +167,13 @@ log:
     frame_every_steps: 5
     max_frames: 600
 train:
-  scenes: procedural:small,middle,large:0-999
+  scenes: procedural:small,middle,large,mp3d-small,mp3d-middle:1000-1999
   workers: null
   episodes_per_update: 12
   updates: 1000
   save_every: 1
   init: null
-  learner_threads: null
+  learner_threads: 2
   reward_step: -0.015
   reward_area: 0.005
   epochs: 4
