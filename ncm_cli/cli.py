@@ -111,8 +111,7 @@ def eval_command(
 
     given = _option_overrides(robots=robots, seed=seed, episodes=episodes, out=out) + list(overrides or [])
     run_dir, given = _resume_overrides(given, "eval")
-    if any(o.startswith("scene=") for o in given) and not any(o.startswith("scenes=") for o in given):
-        given.append("scenes=null")  # `scene=X` means just that scene, not the default set
+    given = _default_scenes(given, None)
     planners, rest = split_sweep(given, "planner")
     if jobs is not None:
         rest.append(f"jobs={jobs}")
@@ -165,13 +164,14 @@ def _resume_overrides(given: list[str], command: str) -> tuple[Path | None, list
     return run_dir, [o for o in spec["overrides"] if not o.startswith("out=")] + [f"out={run_dir}"]
 
 
-def _default_scenes(given: list[str], scenes: str) -> list[str]:
-    """The command's own scene set unless the user named one (``scene=X`` means just X)."""
+def _default_scenes(given: list[str], scenes: str | None) -> list[str]:
+    """The command's own scene set (None: the config's ``scenes``) unless the user named one;
+    ``scene=X`` means just that scene, not the default set."""
     if any(o.startswith("scenes=") for o in given):
         return given
     if any(o.startswith("scene=") for o in given):
         return given + ["scenes=null"]
-    return given + [f"scenes={scenes}"]
+    return given if scenes is None else given + [f"scenes={scenes}"]
 
 
 @app.command("ablate")
@@ -253,7 +253,7 @@ def generalize_command(
     """
     from ncm_cli.config import compose, to_yaml
     from ncm_cli.experiments import runio
-    from ncm_cli.experiments.evaluate import check_sweep, split_sweep
+    from ncm_cli.experiments.evaluate import split_sweep
     from ncm_cli.experiments.generalize import run_generalize, subrun_dir
 
     given = _option_overrides(seed=seed, episodes=episodes, out=out) + list(overrides or [])
@@ -273,8 +273,6 @@ def generalize_command(
     if cfg_only:
         typer.echo("\n---\n".join(to_yaml(c) for cs in configs.values() for c in cs), nl=False)
         raise typer.Exit(0)
-    for sweep_configs in configs.values():  # every count fails fast, before anything is written
-        check_sweep(sweep_configs)
     saved = [f"planner={','.join(planners)}", *rest, f"generalize.robots=[{','.join(map(str, counts))}]"]
     run_generalize(configs, overrides=saved, run_dir=run_dir, resuming=resume_dir is not None)
 

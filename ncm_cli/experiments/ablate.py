@@ -112,7 +112,7 @@ def match_configured(named: list[Variant], configured: list[Variant]) -> list[Va
 
 
 def _train_hint(variant: Variant) -> str:
-    settings = " ".join(f"planner.{k}={v}".replace("True", "true").replace("False", "false")
+    settings = " ".join(f"planner.{k}={str(v).lower() if isinstance(v, bool) else v}"
                         for k, v in variant.settings.items() if k != "checkpoint")
     return (f"train one with `ncm train {settings}` and set "
             f"ablate.variants.{variant.name}.checkpoint=<run dir>")

@@ -84,7 +84,7 @@ def run_eval(configs: list[DictConfig], overrides: list[str], run_dir: Path | No
         Path(base.out) if base.out else runio.default_run_dir(command)
     )
     scene_specs = check_sweep(configs)
-    labels = [planner_label(c.planner) for c in configs]
+    labels = [planner_label(c.planner) for c in configs]  # check_sweep made sure they are distinct
     seeds = [int(base.seed) + k for k in range(int(base.episodes))]
 
     rows: list[dict] = []
@@ -94,10 +94,10 @@ def run_eval(configs: list[DictConfig], overrides: list[str], run_dir: Path | No
     done = {job_key(r) for r in rows}
     jobs = [
         (cfg, spec, seed)
-        for cfg in configs
+        for cfg, label in zip(configs, labels)
         for spec in scene_specs
         for seed in seeds
-        if (spec, planner_label(cfg.planner), seed) not in done
+        if (spec, label, seed) not in done
     ]
     if not resuming:
         runio.save_run_spec(run_dir, command, overrides, {"planners": labels})
@@ -134,7 +134,7 @@ def run_eval(configs: list[DictConfig], overrides: list[str], run_dir: Path | No
                             record(future.result())
                             progress.advance(task)
                 except BaseException:
-                    stop_pool(pool)
+                    runio.stop_pool(pool)
                     raise
                 pool.shutdown(wait=True)
     except KeyboardInterrupt:
@@ -148,17 +148,6 @@ def run_eval(configs: list[DictConfig], overrides: list[str], run_dir: Path | No
     Console(width=max(Console().width, 110)).print(summary_table(summary, f"ncm {command}: mean over episodes"))
     console.print(f"wrote {episodes_csv}, {run_dir / 'summary.md'}, {run_dir / 'summary.json'}")
     return run_dir
-
-
-def stop_pool(pool: ProcessPoolExecutor) -> None:
-    """Stop now: drop queued jobs and end the running ones (finished rows are already written).
-    ``shutdown`` alone would wait for every running episode."""
-    processes = list(getattr(pool, "_processes", {}).values())
-    pool.shutdown(wait=False, cancel_futures=True)
-    for process in processes:
-        process.terminate()
-    for process in processes:
-        process.join(timeout=10)
 
 
 def _progress(console: Console) -> Progress:

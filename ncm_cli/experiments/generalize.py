@@ -14,7 +14,7 @@ from pathlib import Path
 from omegaconf import DictConfig
 
 from ncm_cli.experiments import runio
-from ncm_cli.experiments.evaluate import compare_within, group_means, run_eval
+from ncm_cli.experiments.evaluate import check_sweep, compare_within, group_means, run_eval
 
 
 def subrun_dir(run_dir: Path, robots: int) -> Path:
@@ -45,6 +45,8 @@ def run_generalize(configs_by_robots: dict[int, list[DictConfig]], overrides: li
     from rich.console import Console
 
     run_dir = Path(run_dir)
+    for configs in configs_by_robots.values():  # every count fails fast, before anything is written
+        check_sweep(configs)
     if not resuming:
         runio.save_run_spec(run_dir, "generalize", overrides, {"robots": sorted(configs_by_robots)})
     rows: list[dict] = []

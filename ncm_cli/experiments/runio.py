@@ -8,6 +8,7 @@ import io
 import json
 import os
 import tempfile
+from concurrent.futures import ProcessPoolExecutor
 from datetime import datetime
 from pathlib import Path
 from typing import IO, Callable
@@ -80,3 +81,14 @@ def load_run_spec(run_dir: str | Path, command: str) -> dict:
     if not isinstance(spec, dict) or spec.get("command") != command or not isinstance(spec.get("overrides"), list):
         raise NcmError(f"resume: {run_dir} is not an ncm {command} run")
     return spec
+
+
+def stop_pool(pool: ProcessPoolExecutor) -> None:
+    """Stop now: drop queued jobs and end the running ones (finished rows are already written).
+    ``shutdown`` alone would wait for every running episode."""
+    processes = list(getattr(pool, "_processes", {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        process.terminate()
+    for process in processes:
+        process.join(timeout=10)

@@ -200,7 +200,7 @@ class RolloutPool:
         """Shut the workers down; ``now`` (an interrupt): end running episodes instead of waiting."""
         if self._pool is not None:
             if now:
-                from ncm_cli.experiments.evaluate import stop_pool
+                from ncm_cli.experiments.runio import stop_pool
 
                 stop_pool(self._pool)
             else:
