@@ -208,9 +208,12 @@ def test_tiny_training_run_then_resume(tmp_path):
     with pytest.raises(NcmError, match="cannot apply overrides"):
         train_cli(None, resume_dir=run, overrides=["train.no_such_key=3"])
 
-    train_cli(None, resume_dir=run, overrides=[f"resume={run}", "train.updates=2"])
+    train_cli(None, resume_dir=run, overrides=[f"resume={run}", "train.updates=2", "train.lr_actor=1.0e-4"])
     rows = runio.read_csv(run / "metrics.csv")
     assert [r["update"] for r in rows] == ["1", "2"]
+    # A learning rate given on resume replaces the one in the saved optimizer state.
+    lrs = [g["lr"] for g in read_checkpoint(run)["optimizer"]["param_groups"]]
+    assert lrs == [1.0e-4, float(cfg.train.lr_critic)]
     assert int(rows[1]["env_steps"]) > int(rows[0]["env_steps"])
     second = read_checkpoint(run)
     assert second["counters"]["update"] == 2

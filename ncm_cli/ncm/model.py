@@ -19,8 +19,9 @@ Paper section 4.2 and appendix A, with the authors' code facts from the method n
   its features, so an empty history set equals no history op, and a padded batch equals its
   graphs run one by one.
 - The affinity is the last block's robot->frontier edge logits. Everything after them in the
-  last block cannot change the output, so it is not computed (``affinity: correlation``, the
-  ablation, needs the final features: robot . frontier / sqrt(32), and runs the full last block).
+  last block cannot change the output, so it is not computed, and neither is that block's intra
+  op on the history sets, whose output nothing reads (``affinity: correlation``, the ablation,
+  needs the final features: robot . frontier / sqrt(32), and runs the full last block).
 - Normalisation: the paper follows every FC layer with BatchNorm + ReLU; with tiny graphs of
   varying size batch statistics are meaningless, so the node MLPs (f_init, f_node) use LayerNorm +
   ReLU on their hidden layers (``norm: layer``, or ``none``) and end linear, so features and
@@ -218,16 +219,18 @@ class InterAttention(nn.Module):
         """
         na = xa.shape[1]
         d = xa.shape[2]
-        if both or logits_only:
+        w, bias = self.qkv.weight, self.qkv.bias
+        if logits_only:  # A's queries and B's keys are all the logits need
+            qa = nn.functional.linear(xa, w[:d], bias[:d])
+            kb = nn.functional.linear(xb, w[d : 2 * d], bias[d : 2 * d])
+            return xa, xb, self.logits(qa, kb, e_hidden, emb)
+        if both:
             q, k, v = self.qkv(torch.cat([xa, xb], dim=1)).split(d, dim=-1)
             qa, ka, va, qb, kb, vb = q[:, :na], k[:, :na], v[:, :na], q[:, na:], k[:, na:], v[:, na:]
         else:
-            w, bias = self.qkv.weight, self.qkv.bias
             qa = nn.functional.linear(xa, w[:d], bias[:d])
             kb, vb = nn.functional.linear(xb, w[d:], bias[d:]).split(d, dim=-1)
         logits_ab = self.logits(qa, kb, e_hidden, emb)
-        if logits_only:
-            return xa, xb, logits_ab
         msg_a = masked_softmax(logits_ab, pair) @ vb
         if not both:
             return keep_padding(xa + self.f_node(torch.cat([xa, msg_a], -1)), xa, upd_a), xb, logits_ab
@@ -314,12 +317,21 @@ class MGNN(nn.Module):
         if use_g and cross:
             h_fg, m_fg = self.emb_fg.hidden(batch.d_fg), dense_or(batch.m_fg)
             has_fg = None if m_fg is None else batch.m_fg.any(dim=2)
+        # The last block (unless the correlation ablation reads its final features) only feeds the
+        # robot->frontier logits, and intra ops never mix sets, so its history nodes are skipped.
+        lean_sets = sets[:2]
+        lean_mask = None if mask_all is None else dense_or(m_all[:, : offsets[2]])
         affinity = None
         for b in range(self.arch.blocks):
-            x_all = self.intra[b](torch.cat([x[s] for s in sets], dim=1), spans, keys, mask_all)
-            x = {s: x_all[:, lo:hi] for s, (lo, hi) in zip(sets, spans)}
+            lean = b == self.arch.blocks - 1 and not full_last
+            block_sets = lean_sets if lean else sets
+            x_all = self.intra[b](
+                torch.cat([x[s] for s in block_sets], dim=1), spans[: len(block_sets)], keys[: len(block_sets)],
+                lean_mask if lean else mask_all,
+            )
+            x.update({s: x_all[:, lo:hi] for s, (lo, hi) in zip(block_sets, spans)})
             rf = self.rf[b]
-            if b == self.arch.blocks - 1 and not full_last:
+            if lean:
                 # Nothing after these logits can change the output.
                 _, _, affinity = rf(x["r"], x["f"], h_rf, self.emb_rf, m_rf, None, logits_only=True)
                 break
