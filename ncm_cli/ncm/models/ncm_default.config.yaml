@@ -167,7 +167,7 @@ log:
     frame_every_steps: 5
     max_frames: 600
 train:
-  scenes: procedural:small,middle,large,mp3d-small,mp3d-middle:1000-1999
+  scenes: procedural:large,mp3d-small,mp3d-middle,mp3d-large:1000-1999
   workers: null
   episodes_per_update: 12
   updates: 1000
@@ -178,7 +178,7 @@ train:
   reward_area: 0.005
   epochs: 4
   minibatches: 12
-  lr_actor: 0.0005
+  lr_actor: 0.00025
   lr_critic: 2.5e-05
   adam_eps: 1.0e-05
   gamma: 0.99

@@ -8,3 +8,9 @@
 - command: ncm train resume=runs/train/ncm-default train.learner_threads=2
   first_update: 41
   started_utc: '2026-12-13T01:00:43Z'
+- command: ncm train resume=runs/train/ncm-default train.lr_actor=2.5e-4
+  first_update: 56
+  started_utc: '2026-12-13T03:18:38Z'
+- command: ncm train resume=runs/train/ncm-default train.scenes=procedural:large,mp3d-small,mp3d-middle,mp3d-large:1000-1999
+  first_update: 61
+  started_utc: '2026-12-13T03:32:47Z'
