@@ -318,18 +318,15 @@ class MGNN(nn.Module):
             h_fg, m_fg = self.emb_fg.hidden(batch.d_fg), dense_or(batch.m_fg)
             has_fg = None if m_fg is None else batch.m_fg.any(dim=2)
         # The last block (unless the correlation ablation reads its final features) only feeds the
-        # robot->frontier logits, and intra ops never mix sets, so its history nodes are skipped.
-        lean_sets = sets[:2]
-        lean_mask = None if mask_all is None else dense_or(m_all[:, : offsets[2]])
+        # robot->frontier logits, and intra ops never mix sets, so it runs on the first two sets
+        # (robots, frontiers) alone.
         affinity = None
         for b in range(self.arch.blocks):
             lean = b == self.arch.blocks - 1 and not full_last
-            block_sets = lean_sets if lean else sets
-            x_all = self.intra[b](
-                torch.cat([x[s] for s in block_sets], dim=1), spans[: len(block_sets)], keys[: len(block_sets)],
-                lean_mask if lean else mask_all,
-            )
-            x.update({s: x_all[:, lo:hi] for s, (lo, hi) in zip(block_sets, spans)})
+            n = 2 if lean else len(sets)
+            block_mask = mask_all if mask_all is None or not lean else dense_or(m_all[:, : offsets[n]])
+            x_all = self.intra[b](torch.cat([x[s] for s in sets[:n]], dim=1), spans[:n], keys[:n], block_mask)
+            x.update({s: x_all[:, lo:hi] for s, (lo, hi) in zip(sets[:n], spans)})
             rf = self.rf[b]
             if lean:
                 # Nothing after these logits can change the output.

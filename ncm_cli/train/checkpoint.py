@@ -85,7 +85,12 @@ def restore(payload: dict, path: Path, actor: Actor, critic: Critic, optimizer: 
     load_actor_state(actor, payload["actor"], path)
     try:
         critic.load_state_dict(payload["critic"])
+        # The saved state carries the old run's hyper-parameters; the optimizer was built from the
+        # config, the source of parameters, so a resume with e.g. `train.lr_actor=...` keeps them.
+        configured = [{key: group[key] for key in ("lr", "eps")} for group in optimizer.param_groups]
         optimizer.load_state_dict(payload["optimizer"])
+        for group, settings in zip(optimizer.param_groups, configured):
+            group.update(settings)
         rng.bit_generator.state = payload["rng_numpy"]
         torch.set_rng_state(payload["rng_torch"])
     except (RuntimeError, KeyError, TypeError, ValueError) as exc:

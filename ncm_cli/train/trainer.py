@@ -128,11 +128,6 @@ class Trainer:
             self.counters.update(
                 restore(resume_payload, self.run_dir / CHECKPOINT_FILE, self.actor, self.critic, self.optimizer, self.rng)
             )
-            # The saved optimizer state carries the old run's learning rates; the config is the
-            # source of parameters, so a resume with e.g. `train.lr_actor=...` must take effect.
-            for group, lr in zip(self.optimizer.param_groups, (self.t.lr_actor, self.t.lr_critic)):
-                group["lr"] = float(lr)
-                group["eps"] = float(self.t.adam_eps)
         self.rows = self._load_metrics() if resume_payload is not None else []
         self.workers = int(self.t.workers) if self.t.workers is not None else default_workers()
         self.workers = max(1, min(self.workers, int(self.t.episodes_per_update)))
