@@ -12,7 +12,7 @@ from ncm_cli.errors import NcmError
 from ncm_cli.geodesic import GeodesicOracle, GeodesicSettings
 from ncm_cli.ncm import io as ncm_io
 from ncm_cli.ncm.graph import GraphInput, GraphSettings, History, build_graph, collate, frontier_goal_metres
-from ncm_cli.ncm.model import log_sinkhorn
+from ncm_cli.ncm.model import DistanceEmbedding, log_sinkhorn
 from ncm_cli.ncm.planner import (
     NeuralCoMappingPlanner,
     actor_from_cfg,
@@ -103,6 +103,37 @@ def test_gradients_are_finite_through_padding(base_cfg):
     grads = [p.grad for p in model.parameters() if p.grad is not None]
     assert grads and all(torch.isfinite(g).all() for g in grads)
     assert model.dustbin.grad is not None and model.dustbin.grad.abs() > 0
+
+
+def test_reduced_distance_embedding_is_the_mlp_on_the_distance_range():
+    """The reduced form (only the units that switch inside [0, clip] get a ReLU) must be the plain
+    1-32-32 MLP there, value and gradients, whatever the kinks: inside, outside, w1 = 0."""
+    torch.manual_seed(0)
+    clip = 3.0
+    emb = DistanceEmbedding(32, clip)
+    with torch.no_grad():
+        emb.l1.weight[:4, 0] = 0.0  # constant units, on (b > 0) or off
+        emb.l1.bias[:4] = torch.tensor([0.5, -0.5, 0.0, 2.0])
+        emb.l1.bias[4:8] = -emb.l1.weight[4:8, 0] * torch.tensor([0.0, clip, 1.0, -2.0])  # kinks at the ends
+    d = torch.cat([torch.tensor([0.0, clip]), torch.rand(500) * clip]).reshape(1, 2, 251)
+
+    reduced = emb.reduced(d)
+    got = torch.einsum("ij,bnmj->bnmi", reduced.weight, reduced.features) + reduced.bias
+    want = emb.l2(torch.relu(emb.l1(d[..., None])))
+    assert 0 < reduced.features.shape[-1] - 1 < 32
+    assert torch.allclose(got, want, atol=1e-5)
+
+    probe = torch.randn_like(want)
+    grads_got = torch.autograd.grad((got * probe).sum(), list(emb.parameters()))
+    grads_want = torch.autograd.grad((want * probe).sum(), list(emb.parameters()))
+    for g, w in zip(grads_got, grads_want):
+        assert torch.allclose(g, w, atol=1e-4, rtol=1e-4)
+
+
+def test_planner_refuses_an_actor_built_for_other_graph_inputs(base_cfg):
+    for key, value in (("history", False), ("dist_clip", 5.0)):
+        with pytest.raises(NcmError, match=f"planner.{key}"):
+            NeuralCoMappingPlanner(planner_cfg(base_cfg), actor=actor(base_cfg, **{key: value}))
 
 
 def test_sinkhorn_rows_and_columns_normalised_with_dustbin():

@@ -168,19 +168,50 @@ class IntraAttention(nn.Module):
         return keep_padding(x + self.f_node(torch.cat([x, message], dim=-1)), x, mask_all)
 
 
+@dataclass(frozen=True)
+class EdgeDistances:
+    """One cross graph's distance embedding in reduced form, computed once per forward and shared
+    by its blocks: emb(d) = ``weight`` @ ``features`` + ``bias``, with ``features``
+    (B, na, nb, m + 1) the m hidden units that switch inside the distance range, then d itself."""
+
+    features: torch.Tensor
+    weight: torch.Tensor  # (dim, m + 1)
+    bias: torch.Tensor  # (dim,)
+
+    def transposed(self) -> "EdgeDistances":
+        return EdgeDistances(self.features.transpose(1, 2), self.weight, self.bias)
+
+
 class DistanceEmbedding(nn.Module):
-    """emb(d) = W2 relu(W1 d + b1) + b2 (1-32-32), one per cross graph, shared by its blocks.
+    """emb(d) = W2 relu(w1 d + b1) + b2 (1-32-32), one per cross graph, shared by its blocks.
 
-    Only the hidden layer runs on every edge (``hidden``), once per forward; each inter op folds
-    W2 into its own edge projection (``InterAttention.logits``)."""
+    Edge distances are normalised into [0, dist_clip], and on that range a hidden unit whose kink
+    -b1_i / w1_i lies outside is either off everywhere (dropped) or on everywhere (linear in d,
+    so all of them together make one column of W2-weighted slopes). Only the m units that switch
+    inside the range need a ReLU per edge, so the per-edge product of the embedding with the edge
+    projection (``InterAttention.logits``) is m + 1 wide instead of 32. It is the same function on
+    the range, with the same gradients; with the bundled model m is 13-19.
+    """
 
-    def __init__(self, dim: int):
+    def __init__(self, dim: int, clip: float):
         super().__init__()
+        self.clip = float(clip)
         self.l1 = nn.Linear(1, dim)
         self.l2 = nn.Linear(dim, dim)
 
-    def hidden(self, d: torch.Tensor) -> torch.Tensor:
-        return torch.addcmul(self.l1.bias, d[..., None], self.l1.weight[:, 0]).relu_()
+    def reduced(self, d: torch.Tensor) -> EdgeDistances:
+        """``d`` (B, na, nb) in [0, clip] (``normalise_distance``; padding is 0)."""
+        w1, b1, w2 = self.l1.weight[:, 0], self.l1.bias, self.l2.weight
+        with torch.no_grad():
+            on_at_0, on_at_clip = b1 > 0, w1 * self.clip + b1 > 0
+            switching = torch.nonzero(on_at_0 != on_at_clip)[:, 0]
+            always_on = (on_at_0 & on_at_clip).to(w1.dtype)
+        m = len(switching)
+        one, zero = torch.ones(1, dtype=w1.dtype), torch.zeros(1, dtype=w1.dtype)
+        features = torch.addcmul(torch.cat([b1[switching], zero]), d[..., None], torch.cat([w1[switching], one]))
+        features[..., :m].relu_()
+        weight = torch.cat([w2[:, switching], (w2 @ (always_on * w1))[:, None]], dim=1)
+        return EdgeDistances(features, weight, torch.addmv(self.l2.bias, w2, always_on * b1))
 
 
 class InterAttention(nn.Module):
@@ -201,16 +232,23 @@ class InterAttention(nn.Module):
         self.edge_out = nn.Linear(edge_hidden, 1)
         self.f_node = mlp([2 * dim, 2 * dim, dim], norm)
 
-    def logits(self, q, k, e_hidden, emb: DistanceEmbedding) -> torch.Tensor:
+    def logits(self, q, k, edges: EdgeDistances) -> torch.Tensor:
         """(B, na, nb) edge logits for receivers with queries ``q`` and senders with keys ``k``."""
-        w = self.edge_d.weight @ emb.l2.weight  # W_d emb(d) = (W_d W2) hidden(d) + W_d b2
-        node_a = self.edge_q(q) + self.edge_d(emb.l2.bias)
-        h = e_hidden @ w.T
-        # In place: these are the largest tensors of the network, and autograd allows it here.
-        h.add_(node_a[:, :, None, :]).add_(self.edge_k(k)[:, None, :, :]).relu_()
-        return h @ self.edge_out.weight[0] + self.edge_out.bias[0]
+        node_a = self.edge_q(q) + self.edge_d(edges.bias)  # W_d emb(d) = W_d weight features + W_d bias
+        node_terms = node_a[:, :, None, :] + self.edge_k(k)[:, None, :, :]
+        shape = node_terms.shape
+        # The product accumulates into the node terms inside one GEMM instead of adding a pass.
+        feats = edges.features.reshape(-1, edges.features.shape[-1])
+        proj = (self.edge_d.weight @ edges.weight).T
+        h = node_terms.view(-1, shape[-1])
+        if torch.is_grad_enabled():  # in place on a view, autograd would copy the whole tensor back
+            h = torch.addmm(h, feats, proj)
+        else:
+            h.addmm_(feats, proj)
+        # In place: the largest tensor of the network, and autograd allows it here.
+        return h.relu_().view(shape) @ self.edge_out.weight[0] + self.edge_out.bias[0]
 
-    def forward(self, xa, xb, e_hidden, emb, pair, upd_a, upd_b=None, both=True, logits_only=False):
+    def forward(self, xa, xb, edges: EdgeDistances, pair, upd_a, upd_b=None, both=True, logits_only=False):
         """New (xa, xb) and the A->B edge logits (B, na, nb).
 
         ``pair`` (B, na, nb) real edges or None (all); ``upd_a`` / ``upd_b`` (B, n) the nodes that
@@ -223,19 +261,19 @@ class InterAttention(nn.Module):
         if logits_only:  # A's queries and B's keys are all the logits need
             qa = nn.functional.linear(xa, w[:d], bias[:d])
             kb = nn.functional.linear(xb, w[d : 2 * d], bias[d : 2 * d])
-            return xa, xb, self.logits(qa, kb, e_hidden, emb)
+            return xa, xb, self.logits(qa, kb, edges)
         if both:
             q, k, v = self.qkv(torch.cat([xa, xb], dim=1)).split(d, dim=-1)
             qa, ka, va, qb, kb, vb = q[:, :na], k[:, :na], v[:, :na], q[:, na:], k[:, na:], v[:, na:]
         else:
             qa = nn.functional.linear(xa, w[:d], bias[:d])
             kb, vb = nn.functional.linear(xb, w[d:], bias[d:]).split(d, dim=-1)
-        logits_ab = self.logits(qa, kb, e_hidden, emb)
+        logits_ab = self.logits(qa, kb, edges)
         msg_a = masked_softmax(logits_ab, pair) @ vb
         if not both:
             return keep_padding(xa + self.f_node(torch.cat([xa, msg_a], -1)), xa, upd_a), xb, logits_ab
         pair_t = None if pair is None else pair.transpose(1, 2)
-        msg_b = masked_softmax(self.logits(qb, ka, e_hidden.transpose(1, 2), emb), pair_t) @ va
+        msg_b = masked_softmax(self.logits(qb, ka, edges.transposed()), pair_t) @ va
         x = torch.cat([xa, xb], dim=1)
         new = x + self.f_node(torch.cat([x, torch.cat([msg_a, msg_b], dim=1)], -1))
         new_a = keep_padding(new[:, :na], xa, upd_a)
@@ -258,9 +296,9 @@ class MGNN(nn.Module):
             )
 
         self.rf, self.rw, self.fg = inter(), inter(), inter()
-        self.emb_rf = DistanceEmbedding(arch.dist_embed)
-        self.emb_rw = DistanceEmbedding(arch.dist_embed)
-        self.emb_fg = DistanceEmbedding(arch.dist_embed)
+        self.emb_rf = DistanceEmbedding(arch.dist_embed, arch.dist_clip)
+        self.emb_rw = DistanceEmbedding(arch.dist_embed, arch.dist_clip)
+        self.emb_fg = DistanceEmbedding(arch.dist_embed, arch.dist_clip)
 
     def _inputs(self, batch: GraphBatch, sets: list[str]) -> torch.Tensor:
         """(B, N, 2 + type) raw node inputs, the sets side by side."""
@@ -310,12 +348,12 @@ class MGNN(nn.Module):
         m_rf = dense_or(batch.m_rf)
         has_r = None if m_rf is None else batch.m_rf.any(dim=2)
         has_f = None if m_rf is None else batch.m_rf.any(dim=1)
-        h_rf = self.emb_rf.hidden(batch.d_rf)
+        edges_rf = self.emb_rf.reduced(batch.d_rf)
         if use_w and cross:
-            h_rw, m_rw = self.emb_rw.hidden(batch.d_rw), dense_or(batch.m_rw)
+            edges_rw, m_rw = self.emb_rw.reduced(batch.d_rw), dense_or(batch.m_rw)
             has_rw = None if m_rw is None else batch.m_rw.any(dim=2)
         if use_g and cross:
-            h_fg, m_fg = self.emb_fg.hidden(batch.d_fg), dense_or(batch.m_fg)
+            edges_fg, m_fg = self.emb_fg.reduced(batch.d_fg), dense_or(batch.m_fg)
             has_fg = None if m_fg is None else batch.m_fg.any(dim=2)
         # The last block (unless the correlation ablation reads its final features) only feeds the
         # robot->frontier logits, and intra ops never mix sets, so it runs on the first two sets
@@ -330,13 +368,13 @@ class MGNN(nn.Module):
             rf = self.rf[b]
             if lean:
                 # Nothing after these logits can change the output.
-                _, _, affinity = rf(x["r"], x["f"], h_rf, self.emb_rf, m_rf, None, logits_only=True)
+                _, _, affinity = rf(x["r"], x["f"], edges_rf, m_rf, None, logits_only=True)
                 break
-            x["r"], x["f"], affinity = rf(x["r"], x["f"], h_rf, self.emb_rf, m_rf, has_r, has_f)
+            x["r"], x["f"], affinity = rf(x["r"], x["f"], edges_rf, m_rf, has_r, has_f)
             if use_w:
-                x["r"], _, _ = self.rw[b](x["r"], x["w"], h_rw, self.emb_rw, m_rw, has_rw, both=False)
+                x["r"], _, _ = self.rw[b](x["r"], x["w"], edges_rw, m_rw, has_rw, both=False)
             if use_g:
-                x["f"], _, _ = self.fg[b](x["f"], x["g"], h_fg, self.emb_fg, m_fg, has_fg, both=False)
+                x["f"], _, _ = self.fg[b](x["f"], x["g"], edges_fg, m_fg, has_fg, both=False)
         if full_last:
             affinity = x["r"] @ x["f"].transpose(1, 2) / math.sqrt(self.arch.hidden)
         return x, affinity
@@ -376,9 +414,14 @@ def log_sinkhorn(
     log_nu = torch.cat([norm[:, None].expand(b, m), (torch.log(nr.clamp(min=1)) + norm)[:, None]], dim=1)
     u = torch.zeros_like(log_mu)
     v = torch.zeros_like(log_nu)
+    padded = not (bool(row_mask.all()) and bool(col_mask.all()))  # else the masking is a no-op
     for _ in range(iters):
-        u = torch.where(rv, log_mu - torch.logsumexp(z + v[:, None, :], dim=2), torch.zeros_like(u))
-        v = torch.where(cv, log_nu - torch.logsumexp(z + u[:, :, None], dim=1), torch.zeros_like(v))
+        u = log_mu - torch.logsumexp(z + v[:, None, :], dim=2)
+        if padded:
+            u = torch.where(rv, u, torch.zeros_like(u))
+        v = log_nu - torch.logsumexp(z + u[:, :, None], dim=1)
+        if padded:
+            v = torch.where(cv, v, torch.zeros_like(v))
     out = z + u[:, :, None] + v[:, None, :] - norm[:, None, None]
     return out.masked_fill(~valid, NEG)
 

@@ -136,6 +136,8 @@ class NeuralCoMappingPlanner(ClassicalPlanner):
         self.actor.eval()
         if self.actor.arch.history != self.settings.history:
             raise NcmError("the actor's history setting differs from planner.history")
+        if self.actor.arch.dist_clip != self.settings.dist_clip:  # its distance embedding assumes the range
+            raise NcmError("the actor's dist_clip differs from planner.dist_clip")
         self.history = History(self.settings.history_cell_m)
         self.last_log_assignment = np.zeros((0, 0))
 
