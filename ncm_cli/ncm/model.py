@@ -14,7 +14,8 @@ Paper section 4.2 and appendix A, with the authors' code facts from the method n
     Robot <-> frontier updates both sets from the same input features; the history cross graphs
     send messages from history nodes to robots / frontiers only (history nodes are memory and
     are updated by their intra op), which halves the cost of the largest graph
-    (frontiers x history goals). One distance embedding per cross graph, shared by its blocks.
+    (frontiers x history goals). One distance embedding per cross graph, shared by its blocks,
+    and run in a reduced form that is exact on the distance range (``DistanceEmbedding``).
 - A node with no neighbour in a cross graph (no history yet, a robot that reaches nothing) keeps
   its features, so an empty history set equals no history op, and a padded batch equals its
   graphs run one by one.
