@@ -14,3 +14,9 @@
 - command: ncm train resume=runs/train/ncm-default train.scenes=procedural:large,mp3d-small,mp3d-middle,mp3d-large:1000-1999
   first_update: 61
   started_utc: '2026-12-13T03:32:47Z'
+- command: ncm train resume=runs/train/ncm-default
+  first_update: 65
+  started_utc: '2026-12-13T05:57:26Z'
+- command: ncm train resume=runs/train/ncm-default train.learner_threads=2
+  first_update: 66
+  started_utc: '2026-12-13T06:10:47Z'
