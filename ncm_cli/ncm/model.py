@@ -191,7 +191,7 @@ class DistanceEmbedding(nn.Module):
     so all of them together make one column of W2-weighted slopes). Only the m units that switch
     inside the range need a ReLU per edge, so the per-edge product of the embedding with the edge
     projection (``InterAttention.logits``) is m + 1 wide instead of 32. It is the same function on
-    the range, with the same gradients; with the bundled model m is 13-19.
+    the range, with the same gradients.
     """
 
     def __init__(self, dim: int, clip: float):

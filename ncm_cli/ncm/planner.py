@@ -23,7 +23,7 @@ always samples, and appends a ``Decision`` (graph, action, log-prob) per plan to
 from __future__ import annotations
 
 import contextlib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 import torch
@@ -36,6 +36,9 @@ from ncm_cli.ncm.io import load_actor, resolve_model_path
 from ncm_cli.ncm.model import Actor, Arch
 from ncm_cli.planners.base import PlanningContext
 from ncm_cli.planners.classical import ClassicalPlanner
+
+
+GRAPH_INPUT_FIELDS = {f.name for f in fields(Arch)} & {f.name for f in fields(GraphSettings)}
 
 
 @dataclass
@@ -134,10 +137,12 @@ class NeuralCoMappingPlanner(ClassicalPlanner):
                     resolve_model_path(cfg.checkpoint), wanted, int(cfg.sinkhorn_iters), float(cfg.dustbin_init)
                 )
         self.actor.eval()
-        if self.actor.arch.history != self.settings.history:
-            raise NcmError("the actor's history setting differs from planner.history")
-        if self.actor.arch.dist_clip != self.settings.dist_clip:  # its distance embedding assumes the range
-            raise NcmError("the actor's dist_clip differs from planner.dist_clip")
+        # An actor handed in (training, benchmarks) skips the checkpoint's arch check, so the graph
+        # inputs it was built for (the fields both records share) are checked here.
+        for key in sorted(GRAPH_INPUT_FIELDS):
+            theirs, mine = getattr(self.actor.arch, key), getattr(self.settings, key)
+            if theirs != mine:
+                raise NcmError(f"the actor was built with planner.{key}={theirs}, but the config has planner.{key}={mine}")
         self.history = History(self.settings.history_cell_m)
         self.last_log_assignment = np.zeros((0, 0))
 
