@@ -12,7 +12,7 @@ from ncm_cli.errors import NcmError
 from ncm_cli.geodesic import GeodesicOracle, GeodesicSettings
 from ncm_cli.ncm import io as ncm_io
 from ncm_cli.ncm.graph import GraphInput, GraphSettings, History, build_graph, collate, frontier_goal_metres
-from ncm_cli.ncm.model import DistanceEmbedding, log_sinkhorn
+from ncm_cli.ncm.model import DistanceEmbedding, EdgeLogits, log_sinkhorn
 from ncm_cli.ncm.planner import (
     NeuralCoMappingPlanner,
     actor_from_cfg,
@@ -128,6 +128,30 @@ def test_reduced_distance_embedding_is_the_mlp_on_the_distance_range():
     grads_want = torch.autograd.grad((want * probe).sum(), list(emb.parameters()))
     for g, w in zip(grads_got, grads_want):
         assert torch.allclose(g, w, atol=1e-4, rtol=1e-4)
+
+
+def test_fused_edge_logits_are_the_edge_mlp_with_its_gradients():
+    """The hand-written edge MLP (in-place passes, its own backward) must be w . relu(a_i + b_j +
+    f_ij @ P) + c, value and every gradient, also on transposed (non-contiguous) features as the
+    frontier -> robot direction passes them."""
+    torch.manual_seed(0)
+
+    def plain(a, b, f, p, w, c):
+        return torch.relu(a[:, :, None, :] + b[:, None, :, :] + f @ p) @ w + c
+
+    shapes = [(2, 5, 8), (2, 7, 8), (2, 5, 7, 4), (4, 8), (8,), ()]
+    for transposed in (False, True):
+        args = [torch.randn(s, dtype=torch.float64) for s in shapes]
+        if transposed:
+            args[2] = torch.randn(2, 7, 5, 4, dtype=torch.float64).transpose(1, 2)
+        args = [x.requires_grad_() for x in args]
+        got, want = EdgeLogits.apply(*args), plain(*args)
+        torch.testing.assert_close(got, want)
+        probe = torch.randn_like(want)
+        for g, w in zip(torch.autograd.grad((got * probe).sum(), args), torch.autograd.grad((want * probe).sum(), args)):
+            torch.testing.assert_close(g, w)
+        with torch.inference_mode():
+            torch.testing.assert_close(EdgeLogits.apply(*[x.detach() for x in args]), want.detach())
 
 
 def test_planner_refuses_an_actor_built_for_other_graph_inputs(base_cfg):

@@ -215,6 +215,45 @@ class DistanceEmbedding(nn.Module):
         return EdgeDistances(features, weight, torch.addmv(self.l2.bias, w2, always_on * b1))
 
 
+class EdgeLogits(torch.autograd.Function):
+    """logit_ij = w . relu(a_i + b_j + features_ij @ proj) + c over every edge of a cross graph.
+
+    The (B, na, nb, edge_hidden) hidden tensor is the largest of the network (frontiers x history
+    goals), and the PPO update is mostly passes over it. Written out by hand, every pass after the
+    first runs in place (autograd would allocate a fresh tensor for each: the broadcast sum, the
+    GEMM's copy, g x w, the ReLU mask), and the backward reuses the saved activation as its own
+    gradient buffer, so it may run only once (``once_differentiable``; PPO never runs it twice).
+    """
+
+    @staticmethod
+    def forward(ctx, node_a, node_b, features, proj, w, c):
+        h = node_a[:, :, None, :] + node_b[:, None, :, :]
+        shape = h.shape
+        flat = features.reshape(-1, features.shape[-1])
+        h = h.view(-1, shape[-1]).addmm_(flat, proj).relu_()
+        if any(ctx.needs_input_grad):
+            ctx.save_for_backward(h, flat, proj, w)
+            ctx.shapes = (shape, features.shape)
+        return torch.addmv(c.expand(h.shape[0]), h, w).view(shape[:-1])
+
+    @staticmethod
+    @torch.autograd.function.once_differentiable
+    def backward(ctx, grad):
+        h, flat, proj, w = ctx.saved_tensors
+        shape, feature_shape = ctx.shapes
+        g = grad.reshape(-1)
+        grad_w = h.T @ g if ctx.needs_input_grad[4] else None
+        grad_c = g.sum() if ctx.needs_input_grad[5] else None
+        # d logit / d pre-activation = w where the unit is on: the ReLU output's sign is that mask.
+        gh = h.sign_().mul_(w).mul_(g[:, None])
+        gh4 = gh.view(shape)
+        grad_a = gh4.sum(dim=2) if ctx.needs_input_grad[0] else None
+        grad_b = gh4.sum(dim=1) if ctx.needs_input_grad[1] else None
+        grad_features = (gh @ proj.T).view(feature_shape) if ctx.needs_input_grad[2] else None
+        grad_proj = flat.T @ gh if ctx.needs_input_grad[3] else None
+        return grad_a, grad_b, grad_features, grad_proj, grad_w, grad_c
+
+
 class InterAttention(nn.Module):
     """Attention across one bipartite graph (A, B) with geodesic edge inputs.
 
@@ -236,18 +275,9 @@ class InterAttention(nn.Module):
     def logits(self, q, k, edges: EdgeDistances) -> torch.Tensor:
         """(B, na, nb) edge logits for receivers with queries ``q`` and senders with keys ``k``."""
         node_a = self.edge_q(q) + self.edge_d(edges.bias)  # W_d emb(d) = W_d weight features + W_d bias
-        node_terms = node_a[:, :, None, :] + self.edge_k(k)[:, None, :, :]
-        shape = node_terms.shape
-        # The product accumulates into the node terms inside one GEMM instead of adding a pass.
-        feats = edges.features.reshape(-1, edges.features.shape[-1])
         proj = (self.edge_d.weight @ edges.weight).T
-        h = node_terms.view(-1, shape[-1])
-        if torch.is_grad_enabled():  # in place on a view, autograd would copy the whole tensor back
-            h = torch.addmm(h, feats, proj)
-        else:
-            h.addmm_(feats, proj)
-        # In place: the largest tensor of the network, and autograd allows it here.
-        return h.relu_().view(shape) @ self.edge_out.weight[0] + self.edge_out.bias[0]
+        out = self.edge_out
+        return EdgeLogits.apply(node_a, self.edge_k(k), edges.features, proj, out.weight[0], out.bias[0])
 
     def forward(self, xa, xb, edges: EdgeDistances, pair, upd_a, upd_b=None, both=True, logits_only=False):
         """New (xa, xb) and the A->B edge logits (B, na, nb).
