@@ -383,6 +383,21 @@ def bench_plan_command(
     bench_plan_cli(cfg, as_json)
 
 
+@bench_app.command("learn")
+def bench_learn_command(
+    overrides: Optional[List[str]] = OVERRIDES,
+    as_json: bool = BENCH_JSON,
+) -> None:
+    """PPO update cost: the actor's forward + backward ms per decision on large late-episode graphs."""
+    from ncm_cli.train.bench import bench_learn_cli
+
+    cfg = _compose(["planner=ncm"] + list(overrides or []))
+    bench_learn_cli(cfg, as_json)
+
+
+CONVERSION_ERRORS = ("invalid literal for int()", "could not convert string to float")
+
+
 def _terminate(signum, frame) -> None:
     raise KeyboardInterrupt  # SIGTERM (kill, a batch scheduler) stops like Ctrl-C: runs say how to resume
 
@@ -399,6 +414,13 @@ def main(argv: Optional[List[str]] = None) -> None:
         result = app(args=argv, standalone_mode=False)
     except NcmError as exc:
         typer.echo(f"ncm: error: {exc}", err=True)
+        sys.exit(EXIT_BAD_INPUT)
+    except ValueError as exc:
+        # Config values reach the code through int() / float(): a word where a number belongs
+        # (`train.bench.repeats=abc`) is bad input, not a bug.
+        if not str(exc).startswith(CONVERSION_ERRORS):
+            raise
+        typer.echo(f"ncm: error: a config value is not a number ({exc}); check the overrides", err=True)
         sys.exit(EXIT_BAD_INPUT)
     except typer.Exit as exc:
         sys.exit(exc.exit_code)

@@ -73,6 +73,8 @@ def test_planner_comma_list_composes_one_config_per_planner():
         (("eval", "planner=nope"), "unknown planner 'nope'"),
         (("eval", "--bogus"), "--bogus"),
         (("eval", "resume=/nonexistent/run"), "is not an ncm eval run"),
+        (("bench", "plan", "planner.bench.repeats=abc"), "a config value is not a number"),
+        (("bench", "learn", "train.bench.frontiers=1.5x"), "'1.5x'"),
     ],
 )
 def test_bad_input_is_one_line_and_exit_2(args, needle):

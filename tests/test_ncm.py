@@ -446,6 +446,21 @@ def test_bench_plan_reports_the_three_figures():
     assert out["snapshot"]["frontier_nodes"] == 20 and out["snapshot"]["robots"] == 3
 
 
+def test_bench_learn_times_the_actor_update_and_leaves_no_gradients():
+    from ncm_cli.train.bench import bench_learn
+
+    cfg = compose(["planner=ncm", "planner.bench.scene=procedural:small:0", "planner.bench.explore_radius_m=1.0",
+                   "train.bench.frontiers=10", "train.bench.history_cycles=4", "train.bench.decisions=3",
+                   "train.bench.repeats=1", "train.chunk_elements=1"])  # one decision per chunk
+    out = bench_learn(cfg)
+    assert out["learn_ms"]["actor_fwd_bwd_per_decision"] > 0
+    snap = out["snapshot"]
+    assert snap["decisions"] == 3 and snap["chunks"] == 3 and snap["frontier_nodes"] == 10
+    assert snap["history_goals_max"] > 0
+    with pytest.raises(NcmError, match="train.bench.decisions"):
+        bench_learn(compose(["planner=ncm", "train.bench.decisions=0"]))
+
+
 # --------------------------------------------------------------------------- the bundled model
 
 

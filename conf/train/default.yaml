@@ -33,6 +33,14 @@ norm_adv: true                # advantages normalised per mini-batch
 target_kl: null               # stop the epochs early above this approx KL (null: never)
 chunk_elements: 3000000       # padded activations per forward chunk (bounds learner memory)
 
+# `ncm bench learn` (ncm_cli/train/bench.py): the PPO actor forward + backward on synthetic
+# late-cycle snapshots of planner.bench.scene, built like `ncm bench plan`'s.
+bench:
+  decisions: 4
+  frontiers: 150
+  history_cycles: 150     # past cycles: about 300 history robots and 300 history goals after dedup
+  repeats: 5
+
 # Privileged critic: CNN over explored / occupied / ground-truth open / robots at this size.
 critic_size: 64
 critic_channels: [16, 32, 32, 32]
