@@ -71,7 +71,7 @@ def bench_snapshot(cfg: DictConfig, spec: str, n_robots: int, n_frontiers: int, 
     return occ, frontiers, robots.astype(np.int64), history
 
 
-def _context(occ, frontiers, robots, settings, seed) -> PlanningContext:
+def snapshot_context(occ, frontiers, robots, settings, seed) -> PlanningContext:
     xy = occ.geometry.cell_to_world(robots)
     return PlanningContext(
         step=0,
@@ -86,8 +86,17 @@ def _context(occ, frontiers, robots, settings, seed) -> PlanningContext:
     )
 
 
-def _median_ms(samples: list[float]) -> float:
+def median_ms(samples: list[float]) -> float:
     return round(float(np.median(samples)) * 1000.0, 3)
+
+
+def bench_planner(pcfg: DictConfig) -> NeuralCoMappingPlanner:
+    """The configured model, or an untrained one of its architecture where there is none: the
+    cost is the same."""
+    try:
+        return NeuralCoMappingPlanner(pcfg)
+    except NcmError:
+        return NeuralCoMappingPlanner(pcfg, actor=actor_from_cfg(pcfg))
 
 
 def bench_plan(cfg: DictConfig) -> dict:
@@ -106,10 +115,7 @@ def bench_plan(cfg: DictConfig) -> dict:
         float(bench.explore_radius_m),
     )
     settings = GeodesicSettings.from_cfg(cfg.geodesic)
-    try:
-        planner = NeuralCoMappingPlanner(pcfg)
-    except NcmError:
-        planner = NeuralCoMappingPlanner(pcfg, actor=actor_from_cfg(pcfg))  # same cost untrained
+    planner = bench_planner(pcfg)
     coscan = make_planner(compose(["planner=coscan"]).planner)
 
     def ncm_plan(ctx):
@@ -117,14 +123,14 @@ def bench_plan(cfg: DictConfig) -> dict:
         planner.history = history.copy()
         return planner.plan(ctx)
 
-    graph, _ = build_graph(_context(occ, frontiers, robots, settings, seed), history, planner.settings)
+    graph, _ = build_graph(snapshot_context(occ, frontiers, robots, settings, seed), history, planner.settings)
     rng = np.random.default_rng(seed)
     for _ in range(2):  # warm-up: torch kernels, allocator
         planner.decide(graph, rng)
     runs = {
         "ncm_network": lambda r: planner.decide(graph, rng),
-        "ncm_total": lambda r: ncm_plan(_context(occ, frontiers, robots, settings, seed + r)),
-        "coscan": lambda r: _coscan_plan(coscan, _context(occ, frontiers, robots, settings, seed + r)),
+        "ncm_total": lambda r: ncm_plan(snapshot_context(occ, frontiers, robots, settings, seed + r)),
+        "coscan": lambda r: _coscan_plan(coscan, snapshot_context(occ, frontiers, robots, settings, seed + r)),
     }
     wall: dict[str, list[float]] = {k: [] for k in runs}
     cpu: dict[str, list[float]] = {k: [] for k in runs}
@@ -135,9 +141,9 @@ def bench_plan(cfg: DictConfig) -> dict:
             wall[key].append(time.perf_counter() - t0)
             cpu[key].append(time.process_time() - c0)
     return {
-        "plan_ms": {k: _median_ms(v) for k, v in wall.items()},
+        "plan_ms": {k: median_ms(v) for k, v in wall.items()},
         # CPU time of this process: the same figures, less what other processes took from it.
-        "plan_cpu_ms": {k: _median_ms(v) for k, v in cpu.items()},
+        "plan_cpu_ms": {k: median_ms(v) for k, v in cpu.items()},
         "snapshot": {
             "scene": str(bench.scene),
             "robots": len(robots),

@@ -19,9 +19,8 @@ from omegaconf import DictConfig
 
 from ncm_cli.errors import NcmError
 from ncm_cli.geodesic import GeodesicSettings
-from ncm_cli.ncm.bench import _context, _median_ms, bench_snapshot
+from ncm_cli.ncm.bench import bench_planner, bench_snapshot, median_ms, snapshot_context
 from ncm_cli.ncm.graph import build_graph, collate
-from ncm_cli.ncm.planner import NeuralCoMappingPlanner, actor_from_cfg
 from ncm_cli.train.ppo import chunks, graph_cost, padded_actions
 
 
@@ -31,10 +30,7 @@ def bench_learn(cfg: DictConfig) -> dict:
     n = int(bench.decisions)
     if n < 1:
         raise NcmError(f"train.bench.decisions={n} must be at least 1")
-    try:
-        planner = NeuralCoMappingPlanner(pcfg)
-    except NcmError:
-        planner = NeuralCoMappingPlanner(pcfg, actor=actor_from_cfg(pcfg))  # same cost untrained
+    planner = bench_planner(pcfg)
     settings = GeodesicSettings.from_cfg(cfg.geodesic)
     graphs, actions = [], []
     rng = np.random.default_rng(int(cfg.seed))
@@ -44,7 +40,7 @@ def bench_learn(cfg: DictConfig) -> dict:
             cfg, str(pcfg.bench.scene), int(pcfg.bench.robots), int(bench.frontiers), int(bench.history_cycles),
             seed, float(pcfg.bench.explore_radius_m),
         )
-        graph, _ = build_graph(_context(occ, frontiers, robots, settings, seed), history, planner.settings)
+        graph, _ = build_graph(snapshot_context(occ, frontiers, robots, settings, seed), history, planner.settings)
         graphs.append(graph)
         actions.append(planner.decide(graph, rng)[0])
     actor = planner.actor
@@ -71,8 +67,8 @@ def bench_learn(cfg: DictConfig) -> dict:
         actor.eval()
     sizes = np.array([g.sizes() for g in graphs])
     return {
-        "learn_ms": {"actor_fwd_bwd_per_decision": _median_ms(wall)},
-        "learn_cpu_ms": {"actor_fwd_bwd_per_decision": _median_ms(cpu)},
+        "learn_ms": {"actor_fwd_bwd_per_decision": median_ms(wall)},
+        "learn_cpu_ms": {"actor_fwd_bwd_per_decision": median_ms(cpu)},
         "snapshot": {
             "scene": str(pcfg.bench.scene),
             "decisions": n,
