@@ -117,10 +117,11 @@ def test_reduced_distance_embedding_is_the_mlp_on_the_distance_range():
         emb.l1.bias[4:8] = -emb.l1.weight[4:8, 0] * torch.tensor([0.0, clip, 1.0, -2.0])  # kinks at the ends
     d = torch.cat([torch.tensor([0.0, clip]), torch.rand(500) * clip]).reshape(1, 2, 251)
 
-    reduced = emb.reduced(d)
-    got = torch.einsum("ij,bnmj->bnmi", reduced.weight, reduced.features) + reduced.bias
+    coeffs = emb.coefficients()
+    features = DistanceEmbedding.features(d, coeffs)
+    got = torch.einsum("ij,bnmj->bnmi", coeffs.weight, features) + coeffs.bias
     want = emb.l2(torch.relu(emb.l1(d[..., None])))
-    assert 0 < reduced.features.shape[-1] - 1 < 32
+    assert 0 < features.shape[-1] - 1 == coeffs.m < 32
     assert torch.allclose(got, want, atol=1e-5)
 
     probe = torch.randn_like(want)
@@ -152,6 +153,32 @@ def test_fused_edge_logits_are_the_edge_mlp_with_its_gradients():
             torch.testing.assert_close(g, w)
         with torch.inference_mode():
             torch.testing.assert_close(EdgeLogits.apply(*[x.detach() for x in args]), want.detach())
+
+
+def test_inference_weight_terms_follow_every_weight_change(base_cfg):
+    """Inference keeps the weight-only edge terms between forwards; after any in-place change of
+    any parameter (an optimizer step, load_state_dict) its output must equal a forward that
+    rebuilds them (autograd on), bit for bit."""
+    model = actor(base_cfg)
+    batch = collate([random_graph(np.random.default_rng(4), 3, 30, 6, 8)])
+
+    def cached():
+        with torch.inference_mode():
+            return model.log_assignment(batch)
+
+    def rebuilt():
+        with torch.enable_grad():
+            return model.log_assignment(batch).detach()
+
+    assert torch.equal(cached(), rebuilt())
+    gen = torch.Generator().manual_seed(5)
+    for name, param in model.named_parameters():
+        with torch.no_grad():
+            param.add_(0.3 * torch.randn(param.shape, generator=gen))
+        assert torch.equal(cached(), rebuilt()), name
+    other = actor(base_cfg, seed=1).state_dict()
+    model.load_state_dict(other)
+    assert torch.equal(cached(), rebuilt())
 
 
 def test_planner_refuses_an_actor_built_for_other_graph_inputs(base_cfg):

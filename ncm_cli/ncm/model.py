@@ -28,6 +28,9 @@ Paper section 4.2 and appendix A, with the authors' code facts from the method n
   ReLU on their hidden layers (``norm: layer``, or ``none``) and end linear, so features and
   logits can be negative. The per-edge MLPs (emb, f_edge) have no norm: they run on every edge,
   where a LayerNorm would cost more than the rest of the network.
+- Inference (autograd off) computes the weight-only parts of the edge MLPs once and keeps them
+  until a weight changes (``MGNN.weight_terms``), and skips the autograd machinery (module hooks,
+  ``EdgeLogits``' Function): the per-op overhead, not arithmetic, is most of a small graph's cost.
 - Sinkhorn (SuperGlue style, log domain, ``sinkhorn_iters``): a learnable dustbin row and column
   absorb the mass of unmatched robots / frontiers, so the counts need not match; logits are
   multiplied by ``sinkhorn_scale`` (15, the authors') first, and the dustbin is dropped after.
@@ -112,7 +115,17 @@ class Arch:
         return Arch(**data)
 
 
-def mlp(dims: list[int], norm: str) -> nn.Sequential:
+class MLP(nn.Sequential):
+    """nn.Sequential that runs its layers' ``forward`` directly: these layers carry no hooks, and
+    the per-call module machinery costs as much as the layers themselves on small graphs."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        for layer in self:
+            x = layer.forward(x)
+        return x
+
+
+def mlp(dims: list[int], norm: str) -> MLP:
     """Linear layers; every hidden one followed by [LayerNorm +] ReLU, the last one linear."""
     layers: list[nn.Module] = []
     for i in range(len(dims) - 1):
@@ -121,7 +134,7 @@ def mlp(dims: list[int], norm: str) -> nn.Sequential:
             if norm == "layer":
                 layers.append(nn.LayerNorm(dims[i + 1]))
             layers.append(nn.ReLU())
-    return nn.Sequential(*layers)
+    return MLP(*layers)
 
 
 def masked_softmax(logits: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
@@ -170,17 +183,16 @@ class IntraAttention(nn.Module):
 
 
 @dataclass(frozen=True)
-class EdgeDistances:
-    """One cross graph's distance embedding in reduced form, computed once per forward and shared
-    by its blocks: emb(d) = ``weight`` @ ``features`` + ``bias``, with ``features``
-    (B, na, nb, m + 1) the m hidden units that switch inside the distance range, then d itself."""
+class DistanceCoefficients:
+    """The weight-only part of one cross graph's distance embedding in reduced form:
+    emb(d) = ``weight`` @ features(d) + ``bias`` with features(d) = [relu(``offset`` + ``slope`` d)
+    for the ``m`` units that switch inside the distance range, then d itself]."""
 
-    features: torch.Tensor
+    offset: torch.Tensor  # (m + 1,): b1 of the switching units, then 0
+    slope: torch.Tensor  # (m + 1,): w1 of the switching units, then 1
+    m: int
     weight: torch.Tensor  # (dim, m + 1)
     bias: torch.Tensor  # (dim,)
-
-    def transposed(self) -> "EdgeDistances":
-        return EdgeDistances(self.features.transpose(1, 2), self.weight, self.bias)
 
 
 class DistanceEmbedding(nn.Module):
@@ -200,19 +212,27 @@ class DistanceEmbedding(nn.Module):
         self.l1 = nn.Linear(1, dim)
         self.l2 = nn.Linear(dim, dim)
 
-    def reduced(self, d: torch.Tensor) -> EdgeDistances:
-        """``d`` (B, na, nb) in [0, clip] (``normalise_distance``; padding is 0)."""
+    def coefficients(self) -> DistanceCoefficients:
         w1, b1, w2 = self.l1.weight[:, 0], self.l1.bias, self.l2.weight
         with torch.no_grad():
             on_at_0, on_at_clip = b1 > 0, w1 * self.clip + b1 > 0
             switching = torch.nonzero(on_at_0 != on_at_clip)[:, 0]
             always_on = (on_at_0 & on_at_clip).to(w1.dtype)
-        m = len(switching)
         one, zero = torch.ones(1, dtype=w1.dtype), torch.zeros(1, dtype=w1.dtype)
-        features = torch.addcmul(torch.cat([b1[switching], zero]), d[..., None], torch.cat([w1[switching], one]))
-        features[..., :m].relu_()
-        weight = torch.cat([w2[:, switching], (w2 @ (always_on * w1))[:, None]], dim=1)
-        return EdgeDistances(features, weight, torch.addmv(self.l2.bias, w2, always_on * b1))
+        return DistanceCoefficients(
+            offset=torch.cat([b1[switching], zero]),
+            slope=torch.cat([w1[switching], one]),
+            m=len(switching),
+            weight=torch.cat([w2[:, switching], (w2 @ (always_on * w1))[:, None]], dim=1),
+            bias=torch.addmv(self.l2.bias, w2, always_on * b1),
+        )
+
+    @staticmethod
+    def features(d: torch.Tensor, coeffs: DistanceCoefficients) -> torch.Tensor:
+        """(B, na, nb, m + 1) for ``d`` (B, na, nb) in [0, clip] (``normalise_distance``; padding is 0)."""
+        out = torch.addcmul(coeffs.offset, d[..., None], coeffs.slope)
+        out[..., : coeffs.m].relu_()
+        return out
 
 
 class EdgeLogits(torch.autograd.Function):
@@ -226,15 +246,21 @@ class EdgeLogits(torch.autograd.Function):
     """
 
     @staticmethod
-    def forward(ctx, node_a, node_b, features, proj, w, c):
+    def compute(node_a, node_b, features, proj, w, c):
+        """(logits, the ReLU output h, features as (edges, m + 1)): the forward, without autograd."""
         h = node_a[:, :, None, :] + node_b[:, None, :, :]
         shape = h.shape
         flat = features.reshape(-1, features.shape[-1])
         h = h.view(-1, shape[-1]).addmm_(flat, proj).relu_()
+        return torch.addmv(c.expand(h.shape[0]), h, w).view(shape[:-1]), h, flat
+
+    @staticmethod
+    def forward(ctx, node_a, node_b, features, proj, w, c):
+        logits, h, flat = EdgeLogits.compute(node_a, node_b, features, proj, w, c)
         if any(ctx.needs_input_grad):
             ctx.save_for_backward(h, flat, proj, w)
-            ctx.shapes = (shape, features.shape)
-        return torch.addmv(c.expand(h.shape[0]), h, w).view(shape[:-1])
+            ctx.shapes = ((*node_a.shape[:2], *node_b.shape[1:]), features.shape)  # h as (B, na, nb, hidden)
+        return logits
 
     @staticmethod
     @torch.autograd.function.once_differentiable
@@ -272,44 +298,82 @@ class InterAttention(nn.Module):
         self.edge_out = nn.Linear(edge_hidden, 1)
         self.f_node = mlp([2 * dim, 2 * dim, dim], norm)
 
-    def logits(self, q, k, edges: EdgeDistances) -> torch.Tensor:
-        """(B, na, nb) edge logits for receivers with queries ``q`` and senders with keys ``k``."""
-        node_a = self.edge_q(q) + self.edge_d(edges.bias)  # W_d emb(d) = W_d weight features + W_d bias
-        proj = (self.edge_d.weight @ edges.weight).T
+    def terms(self, coeffs: DistanceCoefficients) -> "EdgeTerms":
+        d = self.qkv.in_features
+        w, bias = self.qkv.weight, self.qkv.bias
         out = self.edge_out
-        return EdgeLogits.apply(node_a, self.edge_k(k), edges.features, proj, out.weight[0], out.bias[0])
+        return EdgeTerms(
+            node_bias=self.edge_d(coeffs.bias),  # W_d emb(d) = W_d weight features + W_d bias
+            proj=(self.edge_d.weight @ coeffs.weight).T,
+            out_w=out.weight[0],
+            out_b=out.bias[0],
+            edge_q_w=self.edge_q.weight, edge_q_b=self.edge_q.bias, edge_k_w=self.edge_k.weight,
+            q_w=w[:d], q_b=bias[:d], k_w=w[d : 2 * d], k_b=bias[d : 2 * d], kv_w=w[d:], kv_b=bias[d:],
+        )
 
-    def forward(self, xa, xb, edges: EdgeDistances, pair, upd_a, upd_b=None, both=True, logits_only=False):
+    def logits(self, q, k, features: torch.Tensor, terms: "EdgeTerms") -> torch.Tensor:
+        """(B, na, nb) edge logits for receivers with queries ``q`` and senders with keys ``k``;
+        ``features`` (B, na, nb, m + 1) the reduced distance features of those edges."""
+        t = terms
+        node_a = nn.functional.linear(q, t.edge_q_w, t.edge_q_b) + t.node_bias
+        args = (node_a, nn.functional.linear(k, t.edge_k_w), features, t.proj, t.out_w, t.out_b)
+        if torch.is_grad_enabled():
+            return EdgeLogits.apply(*args)
+        return EdgeLogits.compute(*args)[0]  # inference: skip the autograd.Function machinery
+
+    def forward(self, xa, xb, features, terms: "EdgeTerms", pair, upd_a, upd_b=None, both=True, logits_only=False):
         """New (xa, xb) and the A->B edge logits (B, na, nb).
 
-        ``pair`` (B, na, nb) real edges or None (all); ``upd_a`` / ``upd_b`` (B, n) the nodes that
-        have a neighbour (the others keep their features) or None (all). ``both=False``: only A is
-        updated (from B); ``logits_only``: nothing is.
+        ``features`` (B, na, nb, m + 1) the edges' reduced distance features and ``terms`` this
+        op's weight-only tensors (``terms()``); ``pair`` (B, na, nb) real edges or None (all);
+        ``upd_a`` / ``upd_b`` (B, n) the nodes that have a neighbour (the others keep their
+        features) or None (all). ``both=False``: only A is updated (from B); ``logits_only``:
+        nothing is.
         """
         na = xa.shape[1]
         d = xa.shape[2]
-        w, bias = self.qkv.weight, self.qkv.bias
+        t = terms
         if logits_only:  # A's queries and B's keys are all the logits need
-            qa = nn.functional.linear(xa, w[:d], bias[:d])
-            kb = nn.functional.linear(xb, w[d : 2 * d], bias[d : 2 * d])
-            return xa, xb, self.logits(qa, kb, edges)
+            qa = nn.functional.linear(xa, t.q_w, t.q_b)
+            kb = nn.functional.linear(xb, t.k_w, t.k_b)
+            return xa, xb, self.logits(qa, kb, features, t)
         if both:
             q, k, v = self.qkv(torch.cat([xa, xb], dim=1)).split(d, dim=-1)
             qa, ka, va, qb, kb, vb = q[:, :na], k[:, :na], v[:, :na], q[:, na:], k[:, na:], v[:, na:]
         else:
-            qa = nn.functional.linear(xa, w[:d], bias[:d])
-            kb, vb = nn.functional.linear(xb, w[d:], bias[d:]).split(d, dim=-1)
-        logits_ab = self.logits(qa, kb, edges)
+            qa = nn.functional.linear(xa, t.q_w, t.q_b)
+            kb, vb = nn.functional.linear(xb, t.kv_w, t.kv_b).split(d, dim=-1)
+        logits_ab = self.logits(qa, kb, features, t)
         msg_a = masked_softmax(logits_ab, pair) @ vb
         if not both:
             return keep_padding(xa + self.f_node(torch.cat([xa, msg_a], -1)), xa, upd_a), xb, logits_ab
         pair_t = None if pair is None else pair.transpose(1, 2)
-        msg_b = masked_softmax(self.logits(qb, ka, edges.transposed()), pair_t) @ va
+        msg_b = masked_softmax(self.logits(qb, ka, features.transpose(1, 2), t), pair_t) @ va
         x = torch.cat([xa, xb], dim=1)
         new = x + self.f_node(torch.cat([x, torch.cat([msg_a, msg_b], dim=1)], -1))
         new_a = keep_padding(new[:, :na], xa, upd_a)
         new_b = keep_padding(new[:, na:], xb, upd_b)
         return new_a, new_b, logits_ab
+
+
+@dataclass(frozen=True)
+class EdgeTerms:
+    """One inter op's weight-only tensors for its edge logits and q / k / v slices: the same in
+    every forward until the weights change, so inference computes them once (``MGNN.weight_terms``)."""
+
+    node_bias: torch.Tensor  # (edge_hidden,): W_d applied to the distance embedding's bias
+    proj: torch.Tensor  # (m + 1, edge_hidden): W_d applied to the reduced embedding's weight
+    out_w: torch.Tensor
+    out_b: torch.Tensor
+    edge_q_w: torch.Tensor
+    edge_q_b: torch.Tensor
+    edge_k_w: torch.Tensor
+    q_w: torch.Tensor
+    q_b: torch.Tensor
+    k_w: torch.Tensor
+    k_b: torch.Tensor
+    kv_w: torch.Tensor
+    kv_b: torch.Tensor
 
 
 class MGNN(nn.Module):
@@ -330,6 +394,32 @@ class MGNN(nn.Module):
         self.emb_rf = DistanceEmbedding(arch.dist_embed, arch.dist_clip)
         self.emb_rw = DistanceEmbedding(arch.dist_embed, arch.dist_clip)
         self.emb_fg = DistanceEmbedding(arch.dist_embed, arch.dist_clip)
+        # The parameters the computed weight terms are made of (the other terms are views of
+        # parameters, which see every in-place change); walking .parameters() instead would cost
+        # more than the terms themselves on small graphs.
+        self._term_params = [p for emb in (self.emb_rf, self.emb_rw, self.emb_fg) for p in emb.parameters()] + [
+            op.edge_d.weight for ops in (self.rf, self.rw, self.fg) for op in ops
+        ]
+        self._terms_cache: tuple | None = None
+
+    def weight_terms(self) -> tuple[dict[str, DistanceCoefficients], dict[str, list[EdgeTerms]]]:
+        """Per cross graph (rf, rw, fg): its embedding's coefficients and each block's edge terms.
+
+        They depend on the weights alone, so without autograd they are computed once and kept
+        until a parameter changes: every in-place update (optimizer step, load_state_dict) bumps
+        the parameter's version counter. With autograd on they are rebuilt every forward, so that
+        gradients flow through them."""
+        if torch.is_grad_enabled():
+            return self._compute_weight_terms()
+        key = tuple((p.data_ptr(), p._version) for p in self._term_params)
+        if self._terms_cache is None or self._terms_cache[0] != key:
+            self._terms_cache = (key, self._compute_weight_terms())
+        return self._terms_cache[1]
+
+    def _compute_weight_terms(self):
+        coeffs = {g: emb.coefficients() for g, emb in (("rf", self.emb_rf), ("rw", self.emb_rw), ("fg", self.emb_fg))}
+        terms = {g: [op.terms(coeffs[g]) for op in ops] for g, ops in (("rf", self.rf), ("rw", self.rw), ("fg", self.fg))}
+        return coeffs, terms
 
     def _inputs(self, batch: GraphBatch, sets: list[str]) -> torch.Tensor:
         """(B, N, 2 + type) raw node inputs, the sets side by side."""
@@ -379,12 +469,13 @@ class MGNN(nn.Module):
         m_rf = dense_or(batch.m_rf)
         has_r = None if m_rf is None else batch.m_rf.any(dim=2)
         has_f = None if m_rf is None else batch.m_rf.any(dim=1)
-        edges_rf = self.emb_rf.reduced(batch.d_rf)
+        coeffs, terms = self.weight_terms()
+        edges_rf = DistanceEmbedding.features(batch.d_rf, coeffs["rf"])
         if use_w and cross:
-            edges_rw, m_rw = self.emb_rw.reduced(batch.d_rw), dense_or(batch.m_rw)
+            edges_rw, m_rw = DistanceEmbedding.features(batch.d_rw, coeffs["rw"]), dense_or(batch.m_rw)
             has_rw = None if m_rw is None else batch.m_rw.any(dim=2)
         if use_g and cross:
-            edges_fg, m_fg = self.emb_fg.reduced(batch.d_fg), dense_or(batch.m_fg)
+            edges_fg, m_fg = DistanceEmbedding.features(batch.d_fg, coeffs["fg"]), dense_or(batch.m_fg)
             has_fg = None if m_fg is None else batch.m_fg.any(dim=2)
         # The last block (unless the correlation ablation reads its final features) only feeds the
         # robot->frontier logits, and intra ops never mix sets, so it runs on the first two sets
@@ -399,13 +490,13 @@ class MGNN(nn.Module):
             rf = self.rf[b]
             if lean:
                 # Nothing after these logits can change the output.
-                _, _, affinity = rf(x["r"], x["f"], edges_rf, m_rf, None, logits_only=True)
+                _, _, affinity = rf(x["r"], x["f"], edges_rf, terms["rf"][b], m_rf, None, logits_only=True)
                 break
-            x["r"], x["f"], affinity = rf(x["r"], x["f"], edges_rf, m_rf, has_r, has_f)
+            x["r"], x["f"], affinity = rf(x["r"], x["f"], edges_rf, terms["rf"][b], m_rf, has_r, has_f)
             if use_w:
-                x["r"], _, _ = self.rw[b](x["r"], x["w"], edges_rw, m_rw, has_rw, both=False)
+                x["r"], _, _ = self.rw[b](x["r"], x["w"], edges_rw, terms["rw"][b], m_rw, has_rw, both=False)
             if use_g:
-                x["f"], _, _ = self.fg[b](x["f"], x["g"], edges_fg, m_fg, has_fg, both=False)
+                x["f"], _, _ = self.fg[b](x["f"], x["g"], edges_fg, terms["fg"][b], m_fg, has_fg, both=False)
         if full_last:
             affinity = x["r"] @ x["f"].transpose(1, 2) / math.sqrt(self.arch.hidden)
         return x, affinity
