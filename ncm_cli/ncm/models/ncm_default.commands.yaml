@@ -26,3 +26,6 @@
 - command: ncm train resume=runs/train/ncm-default train.scenes=procedural:small,middle,large,mp3d-small,mp3d-middle,mp3d-large:1000-1999
   first_update: 75
   started_utc: '2026-12-13T08:50:15Z'
+- command: ncm train resume=runs/train/ncm-default train.scenes=procedural:small,middle,large,mp3d-small,mp3d-middle,mp3d-large:1000-1999
+  first_update: 84
+  started_utc: '2026-12-13T10:53:43Z'
