@@ -299,6 +299,7 @@ class InterAttention(nn.Module):
         self.f_node = mlp([2 * dim, 2 * dim, dim], norm)
 
     def terms(self, coeffs: DistanceCoefficients) -> "EdgeTerms":
+        """This op's weight-only tensors with the distance embedding ``coeffs`` of its graph."""
         d = self.qkv.in_features
         w, bias = self.qkv.weight, self.qkv.bias
         out = self.edge_out
