@@ -121,7 +121,7 @@ def test_reduced_distance_embedding_is_the_mlp_on_the_distance_range():
     features = DistanceEmbedding.features(d, coeffs)
     got = torch.einsum("ij,bnmj->bnmi", coeffs.weight, features) + coeffs.bias
     want = emb.l2(torch.relu(emb.l1(d[..., None])))
-    assert 0 < features.shape[-1] - 1 == coeffs.m < 32
+    assert 0 < features.shape[-1] - 1 < 32
     assert torch.allclose(got, want, atol=1e-5)
 
     probe = torch.randn_like(want)

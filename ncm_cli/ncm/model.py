@@ -186,11 +186,10 @@ class IntraAttention(nn.Module):
 class DistanceCoefficients:
     """The weight-only part of one cross graph's distance embedding in reduced form:
     emb(d) = ``weight`` @ features(d) + ``bias`` with features(d) = [relu(``offset`` + ``slope`` d)
-    for the ``m`` units that switch inside the distance range, then d itself]."""
+    for the m units that switch inside the distance range, then d itself]."""
 
     offset: torch.Tensor  # (m + 1,): b1 of the switching units, then 0
     slope: torch.Tensor  # (m + 1,): w1 of the switching units, then 1
-    m: int
     weight: torch.Tensor  # (dim, m + 1)
     bias: torch.Tensor  # (dim,)
 
@@ -222,7 +221,6 @@ class DistanceEmbedding(nn.Module):
         return DistanceCoefficients(
             offset=torch.cat([b1[switching], zero]),
             slope=torch.cat([w1[switching], one]),
-            m=len(switching),
             weight=torch.cat([w2[:, switching], (w2 @ (always_on * w1))[:, None]], dim=1),
             bias=torch.addmv(self.l2.bias, w2, always_on * b1),
         )
@@ -231,7 +229,7 @@ class DistanceEmbedding(nn.Module):
     def features(d: torch.Tensor, coeffs: DistanceCoefficients) -> torch.Tensor:
         """(B, na, nb, m + 1) for ``d`` (B, na, nb) in [0, clip] (``normalise_distance``; padding is 0)."""
         out = torch.addcmul(coeffs.offset, d[..., None], coeffs.slope)
-        out[..., : coeffs.m].relu_()
+        out[..., :-1].relu_()  # the last column is d itself
         return out
 
 
@@ -308,7 +306,6 @@ class InterAttention(nn.Module):
             proj=(self.edge_d.weight @ coeffs.weight).T,
             out_w=out.weight[0],
             out_b=out.bias[0],
-            edge_q_w=self.edge_q.weight, edge_q_b=self.edge_q.bias, edge_k_w=self.edge_k.weight,
             q_w=w[:d], q_b=bias[:d], k_w=w[d : 2 * d], k_b=bias[d : 2 * d], kv_w=w[d:], kv_b=bias[d:],
         )
 
@@ -316,8 +313,9 @@ class InterAttention(nn.Module):
         """(B, na, nb) edge logits for receivers with queries ``q`` and senders with keys ``k``;
         ``features`` (B, na, nb, m + 1) the reduced distance features of those edges."""
         t = terms
-        node_a = nn.functional.linear(q, t.edge_q_w, t.edge_q_b) + t.node_bias
-        args = (node_a, nn.functional.linear(k, t.edge_k_w), features, t.proj, t.out_w, t.out_b)
+        # Functional calls on the modules' weights: the same ops without nn.Module's call path.
+        node_a = nn.functional.linear(q, self.edge_q.weight, self.edge_q.bias) + t.node_bias
+        args = (node_a, nn.functional.linear(k, self.edge_k.weight), features, t.proj, t.out_w, t.out_b)
         if torch.is_grad_enabled():
             return EdgeLogits.apply(*args)
         return EdgeLogits.compute(*args)[0]  # inference: skip the autograd.Function machinery
@@ -366,9 +364,6 @@ class EdgeTerms:
     proj: torch.Tensor  # (m + 1, edge_hidden): W_d applied to the reduced embedding's weight
     out_w: torch.Tensor
     out_b: torch.Tensor
-    edge_q_w: torch.Tensor
-    edge_q_b: torch.Tensor
-    edge_k_w: torch.Tensor
     q_w: torch.Tensor
     q_b: torch.Tensor
     k_w: torch.Tensor
@@ -398,8 +393,8 @@ class MGNN(nn.Module):
         # The parameters the computed weight terms are made of (the other terms are views of
         # parameters, which see every in-place change); walking .parameters() instead would cost
         # more than the terms themselves on small graphs.
-        self._term_params = [p for emb in (self.emb_rf, self.emb_rw, self.emb_fg) for p in emb.parameters()] + [
-            op.edge_d.weight for ops in (self.rf, self.rw, self.fg) for op in ops
+        self._term_params = [
+            p for _, emb, ops in self._cross_graphs() for p in (*emb.parameters(), *(op.edge_d.weight for op in ops))
         ]
         self._terms_cache: tuple | None = None
 
@@ -417,9 +412,13 @@ class MGNN(nn.Module):
             self._terms_cache = (key, self._compute_weight_terms())
         return self._terms_cache[1]
 
+    def _cross_graphs(self):
+        """(name, distance embedding, inter op per block) of each cross graph."""
+        return (("rf", self.emb_rf, self.rf), ("rw", self.emb_rw, self.rw), ("fg", self.emb_fg, self.fg))
+
     def _compute_weight_terms(self):
-        coeffs = {g: emb.coefficients() for g, emb in (("rf", self.emb_rf), ("rw", self.emb_rw), ("fg", self.emb_fg))}
-        terms = {g: [op.terms(coeffs[g]) for op in ops] for g, ops in (("rf", self.rf), ("rw", self.rw), ("fg", self.fg))}
+        coeffs = {g: emb.coefficients() for g, emb, _ in self._cross_graphs()}
+        terms = {g: [op.terms(coeffs[g]) for op in ops] for g, _, ops in self._cross_graphs()}
         return coeffs, terms
 
     def _inputs(self, batch: GraphBatch, sets: list[str]) -> torch.Tensor:
