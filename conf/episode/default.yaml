@@ -7,4 +7,10 @@ goal_reached_m: 0.3           # a robot within this distance of its goal has rea
 coverage_thresholds: [0.9, 0.95]   # record the steps at which coverage first reaches these
 look_at_goal_steps: 16        # a robot at a still-unseen goal turns to face it for up to this many steps
 unreachable_goal_memory_steps: 100   # goals the local planner cannot reach are skipped this long
+frontier_reachability: known  # known: a frontier counts only if a robot can get within goal_reached_m of it
+                              #   through seen space. Frontiers glimpsed through gaps narrower than the robot,
+                              #   "reachable" only around through unseen space (the outside of the building),
+                              #   are dropped, and the map is complete without them.
+                              # optimistic: a finite geodesic through unknown space is enough (the behaviour
+                              #   of runs made before this key existed)
 min_replan_interval_steps: 5   # event-driven replans come at least this many steps after the last plan (1 s of sim time)

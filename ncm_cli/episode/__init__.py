@@ -15,6 +15,7 @@ import numpy as np
 from omegaconf import DictConfig
 
 from ncm_cli.config import robot_spec
+from ncm_cli.errors import NcmError
 from ncm_cli.controller import Controller
 from ncm_cli.frontiers import extract_frontiers, is_frontier
 from ncm_cli.geodesic import GeodesicOracle, GeodesicSettings
@@ -91,8 +92,25 @@ def max_steps_for(cfg_episode: DictConfig, open_area_m2: float) -> int:
     return int(cfg_episode.max_steps_base + cfg_episode.max_steps_per_m2 * open_area_m2)
 
 
+FRONTIER_REACHABILITY = ("known", "optimistic")
+
+
+def frontier_reachability(cfg: DictConfig) -> str:
+    """``episode.frontier_reachability``; a config stored before the key existed ran optimistic."""
+    value = str(cfg.episode.get("frontier_reachability", "optimistic"))
+    if value not in FRONTIER_REACHABILITY:
+        raise NcmError(f"episode.frontier_reachability={value!r} is not valid; choose one of: {', '.join(FRONTIER_REACHABILITY)}")
+    return value
+
+
+def check_episode_config(cfg: DictConfig) -> None:
+    """Fail before any episode starts on a value the loop would only trip over later."""
+    frontier_reachability(cfg)
+
+
 def run_episode(cfg: DictConfig, scene_spec: str, seed: int, observer: EpisodeObserver | None = None) -> EpisodeResult:
     wall_start = time.perf_counter()
+    check_episode_config(cfg)
     scene = load_scene(scene_spec, cfg)
     n = int(cfg.robots)
     robot = robot_spec(cfg)
@@ -291,6 +309,10 @@ def _reachable_frontiers(
 ) -> tuple[FrontierSet, GeodesicOracle]:
     """Frontiers that at least one robot can reach; none left means the map is complete.
 
+    With ``episode.frontier_reachability: known`` a frontier must also be reachable without
+    entering unknown space (``GeodesicOracle.reachable_through_known``); ``optimistic`` only asks
+    for a finite optimistic geodesic, which counts frontiers seen through gaps too narrow to pass.
+
     Nodes in ``excluded`` (goals given up on) are left out; while such nodes are the only ones
     left the episode is not complete, so they come back once their memory expires."""
     frontiers = extract_frontiers(occ, cfg.frontiers)
@@ -300,6 +322,13 @@ def _reachable_frontiers(
     node_d = oracle.matrix(robot_cells, frontiers.nodes)
     cell_d = np.min([oracle.distances(c, frontiers.cells) for c in robot_cells], axis=0)
     keep_nodes = np.isfinite(node_d).any(axis=0)
+    keep_cells = np.isfinite(cell_d)
+    if frontier_reachability(cfg) == "known":
+        known = oracle.reachable_through_known(
+            robot_cells, np.concatenate([frontiers.nodes, frontiers.cells]), float(cfg.episode.goal_reached_m)
+        )
+        keep_nodes &= known[: len(frontiers.nodes)]
+        keep_cells &= known[len(frontiers.nodes) :]
     if len(excluded) and keep_nodes.sum() > 0:
         # Node representatives move a little as the map grows: match within one node size.
         node_cells = max(1, int(round(float(cfg.frontiers.node_m) / occ.geometry.resolution)))
@@ -307,6 +336,5 @@ def _reachable_frontiers(
         skip = (gap < node_cells).any(axis=1)
         if (keep_nodes & ~skip).any():
             keep_nodes &= ~skip
-    keep_cells = np.isfinite(cell_d)
     reachable = FrontierSet(frontiers.cells[keep_cells], frontiers.nodes[keep_nodes], frontiers.node_sizes[keep_nodes])
     return reachable, oracle

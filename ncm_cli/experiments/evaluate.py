@@ -53,6 +53,7 @@ def check_sweep(configs: list[DictConfig]) -> list[str]:
     """The scene specs of a sweep, after failing fast (before any worker starts or any file is
     written) on a scene that cannot load, a planner that cannot be built (e.g. a missing model),
     and planner labels that clash or cannot name a log file."""
+    from ncm_cli.episode import check_episode_config
     from ncm_cli.planners import make_planner
     from ncm_cli.scene import load_scene, resolve_scene_set
 
@@ -67,6 +68,7 @@ def check_sweep(configs: list[DictConfig]) -> list[str]:
     for spec in scene_specs:
         load_scene(spec, base)
     for cfg in configs:
+        check_episode_config(cfg)
         make_planner(cfg.planner)
     return scene_specs
 

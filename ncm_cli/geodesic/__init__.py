@@ -99,6 +99,7 @@ class GeodesicOracle:
             pad[:hh, :ww] = traversable
             traversable = pad.reshape(pad.shape[0] // f, f, pad.shape[1] // f, f).any(axis=(1, 3))
         self.traversable = traversable
+        self._explored = explored[r0:r1, c0:c1]
         self._dx = res * f
         self._fields: dict[tuple[int, int], np.ndarray] = {}
         self.fields_computed = 0
@@ -137,6 +138,47 @@ class GeodesicOracle:
     def distances(self, source_cell, target_cells: np.ndarray) -> np.ndarray:
         """Geodesic metres from one cell to each target cell; ``inf`` if unreachable."""
         return self.lookup(self.field_from(source_cell), target_cells)
+
+    def reachable_through_known(self, sources: np.ndarray, targets: np.ndarray, reach_m: float) -> np.ndarray:
+        """(len(targets),) bool: a cell within ``reach_m`` of the target can be reached from some
+        source without entering unknown space.
+
+        The fields above plan optimistically through unknown space, so they call a frontier
+        reachable when the only way to it runs through space nobody has seen: a frontier glimpsed
+        through a slot narrower than the robot, with a route "around" along the unseen outside of
+        the building. Such a frontier can never be reached: any real route into unknown space
+        leaves the known part at a frontier that this test does accept. So once no frontier passes
+        it, the map is complete, and robots are not sent round the building to prove it.
+        Specks of unknown between rays do not block (the explored mask is closed first, as for
+        frontiers).
+        """
+        sources = np.asarray(sources, dtype=np.int64).reshape(-1, 2)
+        targets = np.asarray(targets, dtype=np.int64).reshape(-1, 2)
+        if len(targets) == 0:
+            return np.zeros(0, dtype=bool)
+        f = self._factor
+        closed = ndimage.binary_closing(self._explored, structure=np.ones((3, 3), bool), border_value=1)
+        known = closed
+        if f > 1:
+            hh, ww = known.shape
+            pad = np.zeros((int(np.ceil(hh / f)) * f, int(np.ceil(ww / f)) * f), dtype=bool)
+            pad[:hh, :ww] = known
+            known = pad.reshape(pad.shape[0] // f, f, pad.shape[1] // f, f).any(axis=(1, 3))
+        passable = self.traversable & known
+        src = self._coarse(sources)
+        src = src[self._inside(src)]
+        passable[src[:, 0], src[:, 1]] = True  # a robot inside an inflated margin still moves
+        labels, _ = ndimage.label(passable)  # 4-connected, like the FMM stencil
+        seeds = np.unique(labels[src[:, 0], src[:, 1]])
+        reached = np.isin(labels, seeds[seeds > 0])
+        radius = int(np.ceil(reach_m / self._dx - 1e-9))
+        if radius > 0:
+            reached = ndimage.binary_dilation(reached, structure=disk(radius))
+        coarse = self._coarse(targets)
+        out = np.zeros(len(targets), dtype=bool)
+        ok = self._inside(coarse)
+        out[ok] = reached[coarse[ok, 0], coarse[ok, 1]]
+        return out
 
     def matrix(self, sources: np.ndarray, targets: np.ndarray) -> np.ndarray:
         """(len(sources), len(targets)) geodesic metres."""

@@ -20,6 +20,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
 from ncm_cli.config import to_yaml
+from ncm_cli.episode import check_episode_config
 from ncm_cli.errors import NcmError
 from ncm_cli.experiments import runio
 from ncm_cli.ncm.io import CHECKPOINT_FILE, load_actor, model_payload, resolve_model_path
@@ -94,6 +95,7 @@ def validate(cfg: DictConfig) -> None:
             raise NcmError(f"train.{key} must be >= 1, got {t[key]}")
     if t.workers is not None and int(t.workers) < 1:
         raise NcmError(f"train.workers must be >= 1 or null, got {t.workers}")
+    check_episode_config(cfg)
 
 
 class Trainer:
