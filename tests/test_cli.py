@@ -72,6 +72,7 @@ def test_planner_comma_list_composes_one_config_per_planner():
         (("eval", "--robots", "0"), "robots must be an integer >= 1"),
         (("eval", "planner=nope"), "unknown planner 'nope'"),
         (("eval", "--bogus"), "--bogus"),
+        (("eval", "episode.frontier_reachability=maybe"), "episode.frontier_reachability='maybe' is not valid"),
         (("eval", "resume=/nonexistent/run"), "is not an ncm eval run"),
         (("bench", "plan", "planner.bench.repeats=abc"), "a config value is not a number"),
         (("bench", "learn", "train.bench.frontiers=1.5x"), "'1.5x'"),

@@ -128,3 +128,79 @@ def test_speed_on_600x600_map():
     print(f"frontiers: extract {ms:.2f} ms on 600x600 ({len(fs.cells)} cells, {len(fs.nodes)} nodes); "
           f"is_frontier(9 goals) {check_us:.0f} us")
     assert ms < 30.0 and check_us < 2000  # loose bounds for a shared machine
+
+
+def slot_room(res=0.1):
+    """A mapped room (robot inside) with a slot 30 cm wide in its right wall, looked into but
+    never seen to its end (too deep to see into from where a robot can stand), and a stretch of the top wall never seen. The optimistic geodesic
+    reaches the slot's end from the outside, through unseen space; a robot never could."""
+    geom = GridGeometry(shape=(90, 90), resolution=res, origin=(0.0, 0.0))
+    occupied = np.zeros(geom.shape, bool)
+    explored = np.zeros(geom.shape, bool)
+    top, bottom, left, right = 10, 60, 10, 50
+    explored[top : bottom + 1, left : right + 1] = True
+    occupied[[top, bottom], left : right + 1] = True
+    occupied[top : bottom + 1, [left, right]] = True
+    depth = 8  # the slot: rows 30-32, 80 cm deep, walled below ...
+    occupied[30:33, right] = False
+    explored[30:33, right : right + depth] = True
+    occupied[33:41, right : right + depth] = explored[33:41, right : right + depth] = True
+    slot_end = (30, right + depth - 1)  # ... open at its end, next to unseen cells above and beyond
+    explored[top - 1 : top + 1, 20:30] = occupied[top, 20:30] = False  # top wall never seen
+    speck = (40, 30)  # one cell between rays: must not block anything
+    explored[speck] = False
+    return OccupancyMap(geom, explored, occupied & explored), slot_end
+
+
+def test_frontiers_reachable_only_through_unseen_space_are_dropped():
+    from ncm_cli.config import compose
+    from ncm_cli.episode import _reachable_frontiers
+    from ncm_cli.geodesic import GeodesicOracle, GeodesicSettings
+
+    occ, slot_end = slot_room()
+    robot = np.array([[45, 30]])
+    cfg = compose(["sim=grid"])
+    settings = GeodesicSettings.from_cfg(cfg.geodesic)
+    oracle = GeodesicOracle(occ, settings)
+    top_gap = (11, 25)  # the mapped cell below the unseen stretch of wall: a real frontier
+    assert np.isfinite(oracle.distances(robot[0], np.array([slot_end, top_gap]))).all()
+    known = oracle.reachable_through_known(robot, np.array([slot_end, top_gap, (41, 30)]), cfg.episode.goal_reached_m)
+    assert known.tolist() == [False, True, True]  # the speck at (40, 30) blocks nothing
+
+    fs = extract_frontiers(occ, CFG)
+    in_slot = np.hypot(*(fs.cells - np.array(slot_end)).T) < 2
+    assert in_slot.any(), "the slot's end is a frontier cell"
+    excluded = np.zeros((0, 2), np.int64)
+    optimistic, _ = _reachable_frontiers(
+        occ, robot, compose(["sim=grid", "episode.frontier_reachability=optimistic"]), settings, excluded
+    )
+    kept, _ = _reachable_frontiers(occ, robot, cfg, settings, excluded)
+    def near_slot(cells):
+        return bool((np.hypot(*(cells - np.array(slot_end)).T) < 2).any())
+    assert near_slot(optimistic.cells) and near_slot(optimistic.nodes)
+    assert not near_slot(kept.cells) and not near_slot(kept.nodes)
+    assert (np.abs(kept.nodes - np.array(top_gap)).max(axis=1) <= 3).any()
+
+    # Once the top wall and the slot's mouth (which a robot can look into) are seen, only the
+    # slot's end is left: the known rule calls the map complete.
+    occ.explored[top_gap[0] - 2 : top_gap[0], 20:30] = True
+    occ.occupied[top_gap[0] - 1, 20:30] = True
+    occ.explored[29, 50:55] = occ.occupied[29, 50:55] = True
+    assert not _reachable_frontiers(occ, robot, cfg, settings, excluded)[0].nodes.size
+
+
+def test_frontier_reachability_setting_is_checked_and_old_configs_run_optimistic():
+    import pytest
+    from omegaconf import open_dict
+
+    from ncm_cli.config import compose
+    from ncm_cli.episode import frontier_reachability
+    from ncm_cli.errors import NcmError
+
+    cfg = compose(["sim=grid"])
+    assert frontier_reachability(cfg) == "known"
+    with pytest.raises(NcmError, match="episode.frontier_reachability='sometimes' is not valid"):
+        frontier_reachability(compose(["episode.frontier_reachability=sometimes"]))
+    with open_dict(cfg):
+        del cfg.episode["frontier_reachability"]  # a run directory's config from before the key
+    assert frontier_reachability(cfg) == "optimistic"
