@@ -48,6 +48,14 @@ def fmm_distance(traversable: np.ndarray, sources: np.ndarray, dx: float = 1.0) 
     return out
 
 
+def coarsen_any(mask: np.ndarray, factor: int) -> np.ndarray:
+    """Blocks of ``factor`` x ``factor`` cells -> one cell, set if any of its cells is."""
+    hh, ww = mask.shape
+    pad = np.zeros((int(np.ceil(hh / factor)) * factor, int(np.ceil(ww / factor)) * factor), dtype=bool)
+    pad[:hh, :ww] = mask
+    return pad.reshape(pad.shape[0] // factor, factor, pad.shape[1] // factor, factor).any(axis=(1, 3))
+
+
 @dataclass(frozen=True)
 class GeodesicSettings:
     inflate_m: float  # obstacles grown by this much: the robot body must fit
@@ -94,10 +102,7 @@ class GeodesicOracle:
         if f > 1:
             # A coarse cell is passable if any of its fine cells is: keeps doorways open; the
             # local planner works on the full-resolution map and deals with the exact geometry.
-            hh, ww = traversable.shape
-            pad = np.zeros((int(np.ceil(hh / f)) * f, int(np.ceil(ww / f)) * f), dtype=bool)
-            pad[:hh, :ww] = traversable
-            traversable = pad.reshape(pad.shape[0] // f, f, pad.shape[1] // f, f).any(axis=(1, 3))
+            traversable = coarsen_any(traversable, f)
         self.traversable = traversable
         self._explored = explored[r0:r1, c0:c1]
         self._dx = res * f
@@ -146,9 +151,9 @@ class GeodesicOracle:
         The fields above plan optimistically through unknown space, so they call a frontier
         reachable when the only way to it runs through space nobody has seen: a frontier glimpsed
         through a slot narrower than the robot, with a route "around" along the unseen outside of
-        the building. Such a frontier can never be reached: any real route into unknown space
-        leaves the known part at a frontier that this test does accept. So once no frontier passes
-        it, the map is complete, and robots are not sent round the building to prove it.
+        the building. A real route into unknown space leaves the known part at a frontier that
+        this test accepts, so while one exists the episode goes on; once no frontier passes the
+        test, the map is complete, and robots are not sent round the building to prove it.
         Specks of unknown between rays do not block (the explored mask is closed first, as for
         frontiers).
         """
@@ -158,12 +163,7 @@ class GeodesicOracle:
             return np.zeros(0, dtype=bool)
         f = self._factor
         closed = ndimage.binary_closing(self._explored, structure=np.ones((3, 3), bool), border_value=1)
-        known = closed
-        if f > 1:
-            hh, ww = known.shape
-            pad = np.zeros((int(np.ceil(hh / f)) * f, int(np.ceil(ww / f)) * f), dtype=bool)
-            pad[:hh, :ww] = known
-            known = pad.reshape(pad.shape[0] // f, f, pad.shape[1] // f, f).any(axis=(1, 3))
+        known = coarsen_any(closed, f) if f > 1 else closed
         passable = self.traversable & known
         src = self._coarse(sources)
         src = src[self._inside(src)]
