@@ -204,3 +204,18 @@ def test_frontier_reachability_setting_is_checked_and_old_configs_run_optimistic
     with open_dict(cfg):
         del cfg.episode["frontier_reachability"]  # a run directory's config from before the key
     assert frontier_reachability(cfg) == "optimistic"
+
+
+def test_reachability_morphology_matches_scipy():
+    from scipy import ndimage
+
+    from ncm_cli.geodesic import _close_3x3, _dilate, disk
+
+    rng = np.random.default_rng(1)
+    for _ in range(200):
+        h, w = rng.integers(1, 50, 2)
+        mask = rng.random((h, w)) < rng.random()
+        closed = ndimage.binary_closing(mask, structure=np.ones((3, 3), bool), border_value=1)
+        assert (_close_3x3(mask) == closed).all()
+        for radius in (1, 2, 3):
+            assert (_dilate(mask, disk(radius)) == ndimage.binary_dilation(mask, structure=disk(radius))).all()

@@ -56,6 +56,27 @@ def coarsen_any(mask: np.ndarray, factor: int) -> np.ndarray:
     return pad.reshape(pad.shape[0] // factor, factor, pad.shape[1] // factor, factor).any(axis=(1, 3))
 
 
+def _close_3x3(mask: np.ndarray) -> np.ndarray:
+    """3x3 closing (dilate, then erode) with everything beyond the border counted as set; as
+    scipy's binary_closing(border_value=1), by array shifts, which are much faster on these grids."""
+    p = np.pad(mask, 2, constant_values=True)
+    rows = p[:, :-2] | p[:, 1:-1] | p[:, 2:]
+    dilated = rows[:-2] | rows[1:-1] | rows[2:]
+    rows = dilated[:, :-2] & dilated[:, 1:-1] & dilated[:, 2:]
+    return rows[:-2] & rows[1:-1] & rows[2:]
+
+
+def _dilate(mask: np.ndarray, structure: np.ndarray) -> np.ndarray:
+    """Binary dilation by a symmetric odd-sized structure, nothing set beyond the border."""
+    r = structure.shape[0] // 2
+    p = np.pad(mask, r, constant_values=False)
+    h, w = mask.shape
+    out = np.zeros_like(mask)
+    for dr, dc in zip(*np.nonzero(structure)):
+        out |= p[dr : dr + h, dc : dc + w]
+    return out
+
+
 @dataclass(frozen=True)
 class GeodesicSettings:
     inflate_m: float  # obstacles grown by this much: the robot body must fit
@@ -162,7 +183,7 @@ class GeodesicOracle:
         if len(targets) == 0:
             return np.zeros(0, dtype=bool)
         f = self._factor
-        closed = ndimage.binary_closing(self._explored, structure=np.ones((3, 3), bool), border_value=1)
+        closed = _close_3x3(self._explored)
         known = coarsen_any(closed, f) if f > 1 else closed
         passable = self.traversable & known
         src = self._coarse(sources)
@@ -173,7 +194,7 @@ class GeodesicOracle:
         reached = np.isin(labels, seeds[seeds > 0])
         radius = int(np.ceil(reach_m / self._dx - 1e-9))
         if radius > 0:
-            reached = ndimage.binary_dilation(reached, structure=disk(radius))
+            reached = _dilate(reached, disk(radius))
         coarse = self._coarse(targets)
         out = np.zeros(len(targets), dtype=bool)
         ok = self._inside(coarse)
