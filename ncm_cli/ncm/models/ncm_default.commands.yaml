@@ -20,12 +20,3 @@
 - command: ncm train resume=runs/train/ncm-default train.learner_threads=2
   first_update: 66
   started_utc: '2026-12-13T06:10:47Z'
-- command: ncm train resume=runs/train/ncm-default train.scenes=procedural:small,middle,large,mp3d-small,mp3d-middle,mp3d-large:1000-1999
-  first_update: 71
-  started_utc: '2026-12-13T08:17:01Z'
-- command: ncm train resume=runs/train/ncm-default train.scenes=procedural:small,middle,large,mp3d-small,mp3d-middle,mp3d-large:1000-1999
-  first_update: 75
-  started_utc: '2026-12-13T08:50:15Z'
-- command: ncm train resume=runs/train/ncm-default train.scenes=procedural:small,middle,large,mp3d-small,mp3d-middle,mp3d-large:1000-1999
-  first_update: 84
-  started_utc: '2026-12-13T10:53:43Z'

@@ -167,7 +167,7 @@ log:
     frame_every_steps: 5
     max_frames: 600
 train:
-  scenes: procedural:small,middle,large,mp3d-small,mp3d-middle,mp3d-large:1000-1999
+  scenes: procedural:large,mp3d-small,mp3d-middle,mp3d-large:1000-1999
   workers: null
   episodes_per_update: 12
   updates: 1000
