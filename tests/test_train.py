@@ -231,3 +231,18 @@ def test_parallel_workers(tmp_path):
     train_cli(cfg)
     rows = runio.read_csv(tmp_path / "metrics.csv")
     assert rows[0]["episodes"] == "2"
+
+
+def test_resume_may_set_a_key_added_after_the_run_began():
+    from omegaconf import open_dict
+
+    from ncm_cli.train.trainer import apply_resume_overrides
+
+    stored = compose(train_overrides(["train.updates=1"]))
+    with open_dict(stored):
+        del stored.episode["frontier_reachability"]  # a run from before the key existed
+    out = apply_resume_overrides(stored, ["episode.frontier_reachability=known", "train.updates=3"])
+    assert out.episode.frontier_reachability == "known" and out.train.updates == 3
+    with pytest.raises(NcmError, match="cannot apply overrides"):
+        apply_resume_overrides(stored, ["episode.no_such_key=1"])
+    assert "frontier_reachability" not in apply_resume_overrides(stored, ["train.updates=2"]).episode

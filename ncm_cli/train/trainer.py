@@ -290,6 +290,36 @@ def record_command(run_dir: Path, first_update: int) -> None:
     runio.atomic_write_text(path, before + yaml.safe_dump([entry], sort_keys=False))
 
 
+def apply_resume_overrides(stored: DictConfig, plain: list[str]) -> DictConfig:
+    """``key=value`` overrides on a run's stored config. A misspelt key is an error, not a new
+    key; a key that today's defaults have but the stored config predates (a setting added after
+    the run began, e.g. ``episode.frontier_reachability``) may be set."""
+    import copy
+
+    from omegaconf import open_dict
+
+    from ncm_cli.config import compose
+
+    stored = copy.deepcopy(stored)
+    OmegaConf.set_struct(stored, True)
+    if not plain:
+        return stored
+    defaults = None
+    absent = object()
+    try:
+        for item in plain:
+            key = item.split("=", 1)[0]
+            if OmegaConf.select(stored, key, default=absent) is absent:
+                defaults = defaults if defaults is not None else compose(train_overrides([]))
+                if OmegaConf.select(defaults, key, default=absent) is absent:
+                    raise KeyError(key)
+                with open_dict(stored):
+                    OmegaConf.update(stored, key, OmegaConf.select(defaults, key), force_add=True)
+        return OmegaConf.merge(stored, OmegaConf.from_dotlist(plain))
+    except Exception as exc:
+        raise NcmError(f"resume: cannot apply overrides {' '.join(plain)!r} ({type(exc).__name__})") from None
+
+
 def train_cli(cfg: DictConfig | None, resume_dir: Path | None = None, overrides: list[str] | None = None) -> Path:
     """Train (``cfg``: composed with ``train_overrides``) or resume ``resume_dir`` (its stored
     config + ``overrides``, plain ``key=value`` only). Returns the run directory."""
@@ -298,12 +328,7 @@ def train_cli(cfg: DictConfig | None, resume_dir: Path | None = None, overrides:
         payload = read_checkpoint(resume_dir)
         stored = checkpoint_config(payload, resume_dir / CHECKPOINT_FILE)
         plain = [o for o in (overrides or []) if "=" in o and not o.startswith(("resume=", "out=", "+", "~"))]
-        OmegaConf.set_struct(stored, True)  # a misspelt key is an error, not a new key
-        if plain:
-            try:
-                stored = OmegaConf.merge(stored, OmegaConf.from_dotlist(plain))
-            except Exception as exc:
-                raise NcmError(f"resume: cannot apply overrides {' '.join(plain)!r} ({type(exc).__name__})") from None
+        stored = apply_resume_overrides(stored, plain)
         return Trainer(stored, resume_dir, payload).run()
     if cfg is None:
         raise NcmError("train_cli needs a config or a run dir to resume")
