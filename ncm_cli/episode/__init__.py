@@ -15,8 +15,8 @@ import numpy as np
 from omegaconf import DictConfig
 
 from ncm_cli.config import robot_spec
-from ncm_cli.errors import NcmError
 from ncm_cli.controller import Controller
+from ncm_cli.errors import NcmError
 from ncm_cli.frontiers import extract_frontiers, is_frontier
 from ncm_cli.geodesic import GeodesicOracle, GeodesicSettings
 from ncm_cli.local_planner import LocalPlanner
