@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ncm_cli.geodesic import disk
+from ncm_cli.geodesic import close_3x3_valid, disk
 from ncm_cli.types import FrontierSet, OccupancyMap
 
 _CLOSE = 3  # the closing reaches 2 cells, the boundary test one more
@@ -43,11 +43,7 @@ def _frontier_core(explored: np.ndarray, occupied: np.ndarray, pad: int, clearan
         h, w = a.shape[-2:]
         return a[..., p + dr : h - p + dr, p + dc : w - p + dc]
 
-    # 3x3 dilation then 3x3 erosion (separable), each shrinking the valid region by one cell.
-    h1 = e[..., :, :-2] | e[..., :, 1:-1] | e[..., :, 2:]
-    dil = h1[..., :-2, :] | h1[..., 1:-1, :] | h1[..., 2:, :]  # centre shrunk by 1
-    h2 = dil[..., :, :-2] & dil[..., :, 1:-1] & dil[..., :, 2:]
-    closed = h2[..., :-2, :] & h2[..., 1:-1, :] & h2[..., 2:, :]  # shrunk by 2
+    closed = close_3x3_valid(e)  # shrunk by 2
     # Boundary: closed cells 4-adjacent to a not-closed cell.
     c = closed
     inner = c[..., :-2, 1:-1] & c[..., 2:, 1:-1] & c[..., 1:-1, :-2] & c[..., 1:-1, 2:]

@@ -56,14 +56,19 @@ def coarsen_any(mask: np.ndarray, factor: int) -> np.ndarray:
     return pad.reshape(pad.shape[0] // factor, factor, pad.shape[1] // factor, factor).any(axis=(1, 3))
 
 
+def close_3x3_valid(mask: np.ndarray) -> np.ndarray:
+    """3x3 closing (dilate, then erode) of the last two axes by array shifts, which are much
+    faster than scipy on these grids. Only the valid part comes back: 2 cells less per side."""
+    rows = mask[..., :, :-2] | mask[..., :, 1:-1] | mask[..., :, 2:]
+    dilated = rows[..., :-2, :] | rows[..., 1:-1, :] | rows[..., 2:, :]
+    rows = dilated[..., :, :-2] & dilated[..., :, 1:-1] & dilated[..., :, 2:]
+    return rows[..., :-2, :] & rows[..., 1:-1, :] & rows[..., 2:, :]
+
+
 def _close_3x3(mask: np.ndarray) -> np.ndarray:
-    """3x3 closing (dilate, then erode) with everything beyond the border counted as set; as
-    scipy's binary_closing(border_value=1), by array shifts, which are much faster on these grids."""
-    p = np.pad(mask, 2, constant_values=True)
-    rows = p[:, :-2] | p[:, 1:-1] | p[:, 2:]
-    dilated = rows[:-2] | rows[1:-1] | rows[2:]
-    rows = dilated[:, :-2] & dilated[:, 1:-1] & dilated[:, 2:]
-    return rows[:-2] & rows[1:-1] & rows[2:]
+    """3x3 closing with everything beyond the border counted as set (scipy's
+    binary_closing(border_value=1))."""
+    return close_3x3_valid(np.pad(mask, 2, constant_values=True))
 
 
 def _dilate(mask: np.ndarray, structure: np.ndarray) -> np.ndarray:
