@@ -37,7 +37,7 @@ def compose(overrides: list[str] | None = None, config_name: str = "config") -> 
     from hydra.errors import HydraException
     from omegaconf.errors import OmegaConfBaseException
 
-    overrides = [_quote_comma_value(item) for item in (overrides or [])]
+    overrides = [_quote_string_value(item) for item in (overrides or [])]
     GlobalHydra.instance().clear()
     try:
         with initialize_config_dir(config_dir=str(config_dir()), version_base=None):
@@ -51,10 +51,11 @@ def compose(overrides: list[str] | None = None, config_name: str = "config") -> 
     return cfg
 
 
-def _quote_comma_value(item: str) -> str:
-    """``scenes=a.yaml,b.yaml`` means one string to ncm, not a Hydra multirun sweep."""
+def _quote_string_value(item: str) -> str:
+    """``scenes=a.yaml,b.yaml`` means one string to ncm, not a Hydra multirun sweep, and a glob
+    such as ``scenes=maps/office_[gi].yaml`` is a path, not a Hydra list: both are quoted."""
     key, sep, value = item.partition("=")
-    if not sep or "," not in value or value[:1] in "[{'\"" or key.lstrip("+~") in _groups():
+    if not sep or not any(ch in value for ch in ",[]") or value[:1] in "[{'\"" or key.lstrip("+~") in _groups():
         return item
     return f"{key}='{value}'"
 

@@ -446,6 +446,9 @@ def test_file_sets(tmp_path):
     maps = resolve_scene_set(str(IPA))
     assert len(maps) == 40 and all(m.endswith(".yaml") for m in maps) and maps == sorted(maps)
     assert resolve_scene_set(str(IPA / "office_*_furnitures.yaml")) == sorted(str(p) for p in IPA.glob("office_*_furnitures.yaml"))
+    # A bracket glob reaches the scene loader as a path through the Hydra override too.
+    bracket = compose([f"scenes={IPA}/office_[gi].yaml"]).scenes
+    assert resolve_scene_set(bracket) == [str(IPA / "office_g.yaml"), str(IPA / "office_i.yaml")]
     mixed = resolve_scene_set(f"{IPA / 'lab_ipa.yaml'},{WILLOW},procedural:small:0,{IPA / 'lab_ipa.yaml'}")
     assert mixed == [str(IPA / "lab_ipa.yaml"), str(WILLOW), "procedural:small:0"]
 
