@@ -14,7 +14,7 @@ from typing import List, Optional
 import typer
 from omegaconf import DictConfig, OmegaConf
 
-from ncm_cli.errors import EXIT_BAD_INPUT, NcmError
+from ncm_cli.errors import EXIT_BAD_INPUT, EXIT_RUN_ABORTED, NcmError, RunAborted
 
 app = typer.Typer(
     add_completion=False,
@@ -415,6 +415,9 @@ def main(argv: Optional[List[str]] = None) -> None:
     except NcmError as exc:
         typer.echo(f"ncm: error: {exc}", err=True)
         sys.exit(EXIT_BAD_INPUT)
+    except RunAborted as exc:
+        typer.echo(f"ncm: error: {exc}", err=True)
+        sys.exit(EXIT_RUN_ABORTED)
     except ValueError as exc:
         # Config values reach the code through int() / float(): a word where a number belongs
         # (`train.bench.repeats=abc`) is bad input, not a bug.

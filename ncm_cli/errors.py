@@ -1,7 +1,8 @@
-"""The one exception type that means "the user gave us bad input".
+"""The exception types the CLI turns into one line on stderr instead of a traceback.
 
-The CLI turns it into a single line on stderr and exit code 2; anything else is a bug and
-keeps its traceback.
+``NcmError``: the user gave us bad input (exit code 2). ``RunAborted``: a long run was stopped
+from outside (exit code 1), with its finished work kept. Anything else is a bug and keeps its
+traceback.
 """
 
 
@@ -10,3 +11,11 @@ class NcmError(Exception):
 
 
 EXIT_BAD_INPUT = 2
+
+
+class RunAborted(Exception):
+    """A run stopped by something outside the input, such as a worker process that was killed or
+    ran out of memory. What was finished is on disk; the message says how to resume."""
+
+
+EXIT_RUN_ABORTED = 1

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+from _procs import kill_a_worker, needs_proc
 from ncm_cli.config import compose
 from ncm_cli.episode import run_episode
 from ncm_cli.experiments.evaluate import EPISODE_COLUMNS
@@ -132,3 +133,19 @@ def test_sigterm_stops_eval_like_ctrl_c_and_says_how_to_resume(tmp_path):
     assert proc.returncode == 130, stderr
     assert f"resume with `ncm eval resume={out}`" in stderr.replace("\n", "")
     assert "Traceback" not in stderr
+
+
+@needs_proc
+def test_a_killed_worker_is_one_line_and_keeps_the_run_resumable(tmp_path):
+    out = tmp_path / "run"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "ncm_cli.cli", "eval", "sim=grid", "planner=greedy", "scenes=procedural:mp3d-large:0,1",
+         "log.mcap=false", "--jobs", "2", "--out", str(out)],
+        stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+    )
+    kill_a_worker(proc)
+    _, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 1, stderr
+    assert "Traceback" not in stderr and "worker process died" in stderr
+    assert f"resume with `ncm eval resume={out}`" in stderr.replace("\n", "")
+    assert (out / "run.yaml").is_file()

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from _procs import kill_a_worker, needs_proc
 
 from ncm_cli.config import compose
 from ncm_cli.errors import NcmError
@@ -246,3 +247,23 @@ def test_resume_may_set_a_key_added_after_the_run_began():
     with pytest.raises(NcmError, match="cannot apply overrides"):
         apply_resume_overrides(stored, ["episode.no_such_key=1"])
     assert "frontier_reachability" not in apply_resume_overrides(stored, ["train.updates=2"]).episode
+
+
+@needs_proc
+def test_a_killed_rollout_worker_is_one_line_and_the_run_resumes(tmp_path):
+    import subprocess
+    import sys
+
+    run = tmp_path / "run"
+    train_cli(compose(train_overrides(TINY + ["train.updates=1", f"out={run}"])))
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "ncm_cli.cli", "train", f"resume={run}", "train.updates=2", "train.workers=2",
+         "train.episodes_per_update=2", "train.scenes=procedural:mp3d-large:0-1", "episode.max_steps_base=3000"],
+        stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
+    )
+    kill_a_worker(proc)
+    _, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 1, stderr
+    assert "Traceback" not in stderr and "worker process died" in stderr
+    assert f"checkpoint holds update 1: continue with `ncm train resume={run}`" in stderr.replace("\n", "")
+    assert read_checkpoint(run)["counters"]["update"] == 1

@@ -6,6 +6,7 @@ import multiprocessing
 import re
 from collections import defaultdict
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 
 import numpy as np
@@ -15,7 +16,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from ncm_cli.config import to_yaml
-from ncm_cli.errors import NcmError
+from ncm_cli.errors import NcmError, RunAborted
 from ncm_cli.experiments import runio
 from ncm_cli.planners.registry import planner_label
 
@@ -114,6 +115,7 @@ def run_eval(configs: list[DictConfig], overrides: list[str], run_dir: Path | No
         rows.append(row)
         runio.write_csv(episodes_csv, rows, EPISODE_COLUMNS)
 
+    hint = resume_hint or f"ncm {command} resume={run_dir}"
     try:
         with _progress(console) as progress:
             task = progress.add_task("episodes", total=total, completed=len(done))
@@ -140,9 +142,13 @@ def run_eval(configs: list[DictConfig], overrides: list[str], run_dir: Path | No
                     raise
                 pool.shutdown(wait=True)
     except KeyboardInterrupt:
-        hint = resume_hint or f"ncm {command} resume={run_dir}"
         console.print(f"interrupted: {len(rows)} episode(s) kept; resume with `{hint}`")
         raise
+    except BrokenProcessPool:
+        raise RunAborted(
+            f"an episode worker process died (killed, or out of memory?); {len(rows)} episode(s) kept: "
+            f"resume with `{hint}`"
+        ) from None
 
     summary = summarise(rows)
     runio.write_json(run_dir / "summary.json", summary)

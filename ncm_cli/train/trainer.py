@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import time
+from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +22,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from ncm_cli.config import to_yaml
 from ncm_cli.episode import check_episode_config
-from ncm_cli.errors import NcmError
+from ncm_cli.errors import NcmError, RunAborted
 from ncm_cli.experiments import runio
 from ncm_cli.ncm.io import CHECKPOINT_FILE, load_actor, model_payload, resolve_model_path
 from ncm_cli.ncm.planner import actor_from_cfg
@@ -171,6 +172,7 @@ class Trainer:
             console=console, transient=False,
         )
         interrupted = False
+        saved = start
         try:
             with progress:
                 updates_task = progress.add_task("updates", total=total, completed=start, info="")
@@ -181,6 +183,7 @@ class Trainer:
                     if update % int(self.t.save_every) == 0 or update == total:
                         save_checkpoint(self.run_dir, self.actor, self.critic, self.optimizer, self.rng,
                                         self.counters, self.cfg)
+                        saved = update
                     progress.console.print(_line(row))
         except KeyboardInterrupt:
             interrupted = True
@@ -189,6 +192,14 @@ class Trainer:
                 f"`ncm train resume={self.run_dir}` (from the last checkpoint)"
             )
             raise
+        except BrokenProcessPool:
+            interrupted = True  # the pool is unusable: end the surviving workers, do not wait
+            died = f"a rollout worker process died (killed, or out of memory?) during update {self.counters['update'] + 1}"
+            if saved == 0:
+                raise RunAborted(f"{died}; no update was saved yet: run the same command again with a new out=") from None
+            raise RunAborted(
+                f"{died}; the checkpoint holds update {saved}: continue with `ncm train resume={self.run_dir}`"
+            ) from None
         finally:
             pool.close(now=interrupted)
         console.print(f"wrote {self.run_dir / METRICS_FILE}, {self.run_dir / CHECKPOINT_FILE}, {self.run_dir / 'model.pt'}")

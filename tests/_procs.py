@@ -1,0 +1,40 @@
+"""Finding a command's pool worker processes, for the tests that kill one."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+needs_proc = pytest.mark.skipif(not Path("/proc/self/stat").is_file(), reason="needs /proc to find the pool workers")
+
+
+def worker_pids(parent: int) -> list[int]:
+    """The spawned pool workers among ``parent``'s children (not its resource tracker)."""
+    pids = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            ppid = int(stat.read_text().rsplit(")", 1)[1].split()[1])
+            cmdline = (stat.parent / "cmdline").read_bytes()
+        except (OSError, ValueError, IndexError):
+            continue
+        if ppid == parent and b"spawn_main" in cmdline:
+            pids.append(int(stat.parent.name))
+    return pids
+
+
+def kill_a_worker(proc, wait_s: float = 120.0, settle_s: float = 2.0) -> None:
+    """SIGKILL one pool worker of the running command ``proc`` (a Popen), as the out-of-memory
+    killer would, once its workers have started and had ``settle_s`` to begin work."""
+    import os
+    import signal
+    import time
+
+    deadline = time.time() + wait_s
+    workers: list[int] = []
+    while len(workers) < 2 and time.time() < deadline and proc.poll() is None:
+        time.sleep(0.2)
+        workers = worker_pids(proc.pid)
+    assert workers, "the pool workers never started"
+    time.sleep(settle_s)
+    os.kill(workers[0], signal.SIGKILL)
