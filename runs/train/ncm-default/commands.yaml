@@ -29,3 +29,7 @@
 - command: ncm train resume=runs/train/ncm-default train.scenes=procedural:small,middle,large,mp3d-small,mp3d-middle,mp3d-large:1000-1999
   first_update: 84
   started_utc: '2026-12-13T10:53:43Z'
+- command: ncm train resume=runs/train/ncm-default episode.frontier_reachability=known
+    train.learner_threads=2 train.scenes=procedural:small,middle,large,mp3d-small,mp3d-middle,mp3d-large:1000-1999
+  first_update: 97
+  started_utc: '2026-12-13T16:20:03Z'

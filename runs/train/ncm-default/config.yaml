@@ -110,6 +110,7 @@ episode:
   look_at_goal_steps: 16
   unreachable_goal_memory_steps: 100
   min_replan_interval_steps: 5
+  frontier_reachability: known
 log:
   mcap: true
   map_every_steps: null
