@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -38,3 +40,18 @@ def kill_a_worker(proc, wait_s: float = 120.0, settle_s: float = 2.0) -> None:
     assert workers, "the pool workers never started"
     time.sleep(settle_s)
     os.kill(workers[0], signal.SIGKILL)
+
+
+def start_ncm(*args: str) -> subprocess.Popen:
+    """``ncm <args>`` in a child process, stdout and stderr captured."""
+    return subprocess.Popen([sys.executable, "-m", "ncm_cli.cli", *args],
+                            stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+
+
+def stderr_after_a_worker_died(proc: subprocess.Popen) -> str:
+    """Wait for ``proc`` after ``kill_a_worker``: it must end with one clear line and exit 1.
+    Returns its stderr with the console's line wrapping undone."""
+    _, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 1, stderr
+    assert "Traceback" not in stderr and "worker process died" in stderr
+    return stderr.replace("\n", "")

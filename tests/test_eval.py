@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from _procs import kill_a_worker, needs_proc
+from _procs import kill_a_worker, needs_proc, start_ncm, stderr_after_a_worker_died
 from ncm_cli.config import compose
 from ncm_cli.episode import run_episode
 from ncm_cli.experiments.evaluate import EPISODE_COLUMNS
@@ -138,14 +138,8 @@ def test_sigterm_stops_eval_like_ctrl_c_and_says_how_to_resume(tmp_path):
 @needs_proc
 def test_a_killed_worker_is_one_line_and_keeps_the_run_resumable(tmp_path):
     out = tmp_path / "run"
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "ncm_cli.cli", "eval", "sim=grid", "planner=greedy", "scenes=procedural:mp3d-large:0,1",
-         "log.mcap=false", "--jobs", "2", "--out", str(out)],
-        stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
-    )
+    proc = start_ncm("eval", "sim=grid", "planner=greedy", "scenes=procedural:mp3d-large:0,1", "log.mcap=false",
+                     "--jobs", "2", "--out", str(out))
     kill_a_worker(proc)
-    _, stderr = proc.communicate(timeout=120)
-    assert proc.returncode == 1, stderr
-    assert "Traceback" not in stderr and "worker process died" in stderr
-    assert f"resume with `ncm eval resume={out}`" in stderr.replace("\n", "")
+    assert f"resume with `ncm eval resume={out}`" in stderr_after_a_worker_died(proc)
     assert (out / "run.yaml").is_file()

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
-from _procs import kill_a_worker, needs_proc
+from _procs import kill_a_worker, needs_proc, start_ncm, stderr_after_a_worker_died
 
 from ncm_cli.config import compose
 from ncm_cli.errors import NcmError
@@ -251,19 +251,11 @@ def test_resume_may_set_a_key_added_after_the_run_began():
 
 @needs_proc
 def test_a_killed_rollout_worker_is_one_line_and_the_run_resumes(tmp_path):
-    import subprocess
-    import sys
-
     run = tmp_path / "run"
     train_cli(compose(train_overrides(TINY + ["train.updates=1", f"out={run}"])))
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "ncm_cli.cli", "train", f"resume={run}", "train.updates=2", "train.workers=2",
-         "train.episodes_per_update=2", "train.scenes=procedural:mp3d-large:0-1", "episode.max_steps_base=3000"],
-        stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
-    )
+    proc = start_ncm("train", f"resume={run}", "train.updates=2", "train.workers=2", "train.episodes_per_update=2",
+                     "train.scenes=procedural:mp3d-large:0-1", "episode.max_steps_base=3000")
     kill_a_worker(proc)
-    _, stderr = proc.communicate(timeout=120)
-    assert proc.returncode == 1, stderr
-    assert "Traceback" not in stderr and "worker process died" in stderr
-    assert f"checkpoint holds update 1: continue with `ncm train resume={run}`" in stderr.replace("\n", "")
+    stderr = stderr_after_a_worker_died(proc)
+    assert f"checkpoint holds update 1: continue with `ncm train resume={run}`" in stderr
     assert read_checkpoint(run)["counters"]["update"] == 1
