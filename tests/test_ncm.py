@@ -293,6 +293,23 @@ def test_masked_frontiers_never_chosen(base_cfg):
     assert set(draws[:, 0].tolist()) == {2} and set(draws[:, 1].tolist()) == {1, 2}
 
 
+def test_distance_tiebreak_decides_only_near_ties(base_cfg, monkeypatch):
+    model = actor(base_cfg)
+    g = random_graph(np.random.default_rng(3), 3, 3, 0, 0, unreachable=0.0)
+    metres = np.array([[30.0, 20.0, 10.0], [20.0, 10.0, 30.0], [10.0, 30.0, 20.0]])  # nearest: 2, 1, 0
+    flat = torch.full((1, 3, 3), -float(np.log(3.0)))
+    sure = torch.tensor([[[0.0, -10.0, -10.0], [-10.0, 0.0, -10.0], [-10.0, -10.0, 0.0]]])
+    rng = np.random.default_rng(0)
+    for log_p, plain, with_tiebreak in ((flat, [0, 1, 2], [2, 1, 0]), (sure, [0, 1, 2], [0, 1, 2])):
+        monkeypatch.setattr(model, "log_assignment", lambda batch, log_p=log_p: log_p)
+        network_alone = NeuralCoMappingPlanner(planner_cfg(base_cfg), actor=model)
+        tiebreak = NeuralCoMappingPlanner(planner_cfg(base_cfg, distance_tiebreak=0.1), actor=model)
+        assert network_alone.decide(g, rng, metres)[0].tolist() == plain
+        assert tiebreak.decide(g, rng, metres)[0].tolist() == with_tiebreak
+    with pytest.raises(NcmError, match="distance_tiebreak"):
+        NeuralCoMappingPlanner(planner_cfg(base_cfg, distance_tiebreak=-1.0), actor=model)
+
+
 # --------------------------------------------------------------------------- planner on a map
 
 

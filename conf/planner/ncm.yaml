@@ -12,6 +12,10 @@ affinity: neural          # neural: the mGNN's robot->frontier edge logits (the 
 history: true             # history-robot and history-goal nodes (false: the paper's ablation)
 sample: false             # false: deterministic one-to-one assignment (Hungarian on the log Sinkhorn
                           # output); true: each robot samples from its Sinkhorn row (the PPO action)
+distance_tiebreak: 0.0    # deterministic only: the Hungarian step scores log Sinkhorn output minus this
+                          # x (robot-frontier geodesic metres / dist_scale_m). Beyond dist_scale_m x
+                          # dist_clip the network's inputs are all alike; a small value lets the true
+                          # distance decide the near-ties there. 0: the network alone (the default)
 replan_on_events: true    # the CoScan triggers (goal reached / no longer a frontier / one goal left)
 threads: 1                # torch CPU threads for the planner: tiny graphs run fastest on one
 

@@ -119,6 +119,10 @@ class NeuralCoMappingPlanner(ClassicalPlanner):
         super().__init__(cfg)
         self.settings = GraphSettings.from_cfg(cfg)
         self.sample = bool(cfg.sample)
+        # Run configs stored before the key existed (training resumes) mean 0: the network alone.
+        self.distance_tiebreak = float(cfg.get("distance_tiebreak", 0.0))
+        if self.distance_tiebreak < 0:
+            raise NcmError(f"planner.distance_tiebreak must be >= 0, got {self.distance_tiebreak}")
         threads = int(cfg.threads)
         if threads > 0 and torch.get_num_threads() != threads:
             torch.set_num_threads(threads)
@@ -151,8 +155,8 @@ class NeuralCoMappingPlanner(ClassicalPlanner):
         self.history.reset()
 
     def assign(self, ctx: PlanningContext) -> np.ndarray:
-        graph, _ = build_graph(ctx, self.history, self.settings)
-        idx, log_prob, log_p = self.decide(graph, ctx.rng)
+        graph, d_rf = build_graph(ctx, self.history, self.settings)
+        idx, log_prob, log_p = self.decide(graph, ctx.rng, d_rf)
         self.last_log_assignment = log_p
         if self.session is not None:
             self.session.decisions.append(Decision(int(ctx.step), graph, idx.copy(), log_prob))
@@ -161,8 +165,11 @@ class NeuralCoMappingPlanner(ClassicalPlanner):
         self.history.add_goals(ctx.frontiers.nodes[idx[idx >= 0]], res)
         return idx
 
-    def decide(self, graph: GraphInput, rng: np.random.Generator) -> tuple[np.ndarray, float, np.ndarray]:
-        """(node index per robot, joint log-prob of that action, (Nr, Nf) log Sinkhorn output)."""
+    def decide(self, graph: GraphInput, rng: np.random.Generator, d_rf: np.ndarray | None = None
+               ) -> tuple[np.ndarray, float, np.ndarray]:
+        """(node index per robot, joint log-prob of that action, (Nr, Nf) log Sinkhorn output).
+
+        ``d_rf``: (Nr, Nf) robot-frontier geodesic metres, for ``planner.distance_tiebreak``."""
         with torch.inference_mode():
             batch = collate([graph])
             log_p = self.actor.log_assignment(batch)
@@ -171,7 +178,12 @@ class NeuralCoMappingPlanner(ClassicalPlanner):
         if self.sample:
             idx = sample_rows(np.exp(row_logp), reach, rng)
         else:
-            idx = deterministic_assignment(log_p[0].double().numpy(), reach)
+            score = log_p[0].double().numpy()
+            if self.distance_tiebreak > 0 and d_rf is not None:
+                # Unreachable pairs are masked by ``reach``; keep their (infinite) distance out of the sum.
+                metres = np.where(reach, np.asarray(d_rf, dtype=np.float64), 0.0)
+                score = score - self.distance_tiebreak * metres / self.settings.dist_scale_m
+            idx = deterministic_assignment(score, reach)
         acting = idx >= 0
         log_prob = float(row_logp[np.flatnonzero(acting), idx[acting]].sum())
         return idx, log_prob, log_p[0].numpy()
