@@ -17,6 +17,7 @@ from ncm_cli.ncm.planner import (
     NeuralCoMappingPlanner,
     actor_from_cfg,
     deterministic_assignment,
+    hold_goal_order,
     sample_rows,
     training_session,
 )
@@ -308,6 +309,16 @@ def test_distance_tiebreak_decides_only_near_ties(base_cfg, monkeypatch):
         assert tiebreak.decide(g, rng, metres)[0].tolist() == with_tiebreak
     with pytest.raises(NcmError, match="distance_tiebreak"):
         NeuralCoMappingPlanner(planner_cfg(base_cfg, distance_tiebreak=-1.0), actor=model)
+
+
+def test_hold_goal_order_stops_pure_swaps_only():
+    nodes = np.array([[5, 5], [9, 9], [1, 7], [3, 3]])
+    previous = np.array([[9, 9], [5, 5], [1, 7]])
+    assert hold_goal_order(nodes, np.array([0, 1, 2]), previous).tolist() == [1, 0, 2]  # a swap: held
+    assert hold_goal_order(nodes, np.array([1, 0, 2]), previous).tolist() == [1, 0, 2]  # unchanged
+    assert hold_goal_order(nodes, np.array([0, 1, 3]), previous).tolist() == [0, 1, 3]  # a new goal: taken
+    assert hold_goal_order(nodes, np.array([0, 1, -1]), previous).tolist() == [0, 1, -1]
+    assert hold_goal_order(nodes, np.array([0, 1, 2]), np.full((3, 2), -1)).tolist() == [0, 1, 2]  # first plan
 
 
 # --------------------------------------------------------------------------- planner on a map

@@ -111,6 +111,19 @@ def deterministic_assignment(log_p: np.ndarray, reach: np.ndarray) -> np.ndarray
     return out
 
 
+def hold_goal_order(nodes: np.ndarray, idx: np.ndarray, previous_goals: np.ndarray) -> np.ndarray:
+    """``idx`` (node per robot), unless it only reorders the robots' previous goals among them:
+    then the node indices that keep every robot on its previous goal."""
+    previous_goals = np.asarray(previous_goals, dtype=np.int64).reshape(-1, 2)
+    if len(previous_goals) != len(idx) or (idx < 0).any() or (previous_goals[:, 0] < 0).any():
+        return idx
+    new_goals = nodes[idx]
+    if (new_goals == previous_goals).all() or sorted(map(tuple, new_goals)) != sorted(map(tuple, previous_goals)):
+        return idx
+    node_of = {tuple(cell): j for j, cell in zip(idx.tolist(), new_goals.tolist())}
+    return np.array([node_of[tuple(cell)] for cell in previous_goals.tolist()], dtype=np.int64)
+
+
 class NeuralCoMappingPlanner(ClassicalPlanner):
     name = "ncm"
 
@@ -123,6 +136,7 @@ class NeuralCoMappingPlanner(ClassicalPlanner):
         self.distance_tiebreak = float(cfg.get("distance_tiebreak", 0.0))
         if self.distance_tiebreak < 0:
             raise NcmError(f"planner.distance_tiebreak must be >= 0, got {self.distance_tiebreak}")
+        self.hold_goal_order = bool(cfg.get("hold_goal_order", False))
         threads = int(cfg.threads)
         if threads > 0 and torch.get_num_threads() != threads:
             torch.set_num_threads(threads)
@@ -157,6 +171,8 @@ class NeuralCoMappingPlanner(ClassicalPlanner):
     def assign(self, ctx: PlanningContext) -> np.ndarray:
         graph, d_rf = build_graph(ctx, self.history, self.settings)
         idx, log_prob, log_p = self.decide(graph, ctx.rng, d_rf)
+        if self.hold_goal_order and not self.sample:
+            idx = hold_goal_order(ctx.frontiers.nodes, idx, ctx.previous.goals)
         self.last_log_assignment = log_p
         if self.session is not None:
             self.session.decisions.append(Decision(int(ctx.step), graph, idx.copy(), log_prob))
