@@ -31,6 +31,30 @@ def group_choices(group: str) -> list[str]:
 
 def compose(overrides: list[str] | None = None, config_name: str = "config") -> DictConfig:
     """Compose ``config_name`` plus Hydra overrides; bad overrides raise a one-line NcmError."""
+    cfg = _compose(overrides, config_name)
+    _check_switches(cfg, overrides or [], config_name)
+    return cfg
+
+
+def _check_switches(cfg: DictConfig, overrides: list[str], config_name: str) -> None:
+    """A word given to a true/false key (``planner.history=flase``) is bad input: the code's
+    ``bool(...)`` would read any word as true."""
+    words = []
+    for item in overrides:
+        key, sep, _ = item.partition("=")
+        key = key.lstrip("+~")
+        if sep and key not in _groups() and isinstance(OmegaConf.select(cfg, key, default=None), str):
+            words.append(key)
+    if not words:
+        return
+    groups_only = [item for item in overrides if item.partition("=")[0].lstrip("+~") in _groups()]
+    defaults = _compose(groups_only, config_name)
+    for key in words:
+        if isinstance(OmegaConf.select(defaults, key, default=None), bool):
+            raise NcmError(f"{key} takes true or false, got {OmegaConf.select(cfg, key)!r}")
+
+
+def _compose(overrides: list[str] | None, config_name: str) -> DictConfig:
     from hydra import compose as hydra_compose
     from hydra import initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra

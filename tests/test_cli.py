@@ -73,6 +73,8 @@ def test_planner_comma_list_composes_one_config_per_planner():
         (("eval", "planner=nope"), "unknown planner 'nope'"),
         (("eval", "--bogus"), "--bogus"),
         (("eval", "episode.frontier_reachability=maybe"), "episode.frontier_reachability='maybe' is not valid"),
+        (("eval", "planner=ncm", "planner.hold_goal_order=maybe"), "planner.hold_goal_order takes true or false, got 'maybe'"),
+        (("eval", "log.mcap=flase"), "log.mcap takes true or false"),
         (("eval", "resume=/nonexistent/run"), "is not an ncm eval run"),
         (("bench", "plan", "planner.bench.repeats=abc"), "a config value is not a number"),
         (("bench", "learn", "train.bench.frontiers=1.5x"), "'1.5x'"),
