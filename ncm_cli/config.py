@@ -6,6 +6,7 @@ here or the relevant ``DictConfig`` section, never hard-coded numbers.
 
 from __future__ import annotations
 
+import functools
 import re
 from pathlib import Path
 
@@ -39,19 +40,28 @@ def compose(overrides: list[str] | None = None, config_name: str = "config") -> 
 def _check_switches(cfg: DictConfig, overrides: list[str], config_name: str) -> None:
     """A word given to a true/false key (``planner.history=flase``) is bad input: the code's
     ``bool(...)`` would read any word as true."""
-    words = []
+    groups = set(_groups())
+    words, group_choices_given = [], []
     for item in overrides:
         key, sep, _ = item.partition("=")
         key = key.lstrip("+~")
-        if sep and key not in _groups() and isinstance(OmegaConf.select(cfg, key, default=None), str):
+        if key in groups:
+            group_choices_given.append(item)
+        elif sep and isinstance(OmegaConf.select(cfg, key, default=None), str):
             words.append(key)
     if not words:
         return
-    groups_only = [item for item in overrides if item.partition("=")[0].lstrip("+~") in _groups()]
-    defaults = _compose(groups_only, config_name)
+    defaults = _defaults(tuple(group_choices_given), config_name)
     for key in words:
         if isinstance(OmegaConf.select(defaults, key, default=None), bool):
             raise NcmError(f"{key} takes true or false, got {OmegaConf.select(cfg, key)!r}")
+
+
+@functools.lru_cache(maxsize=16)
+def _defaults(group_choices_given: tuple[str, ...], config_name: str) -> DictConfig:
+    """The config with only these group choices: the types the keys were written with. Cached,
+    and only read: every path or name given on a command line would otherwise compose twice."""
+    return _compose(list(group_choices_given), config_name)
 
 
 def _compose(overrides: list[str] | None, config_name: str) -> DictConfig:

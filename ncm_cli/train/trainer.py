@@ -9,6 +9,7 @@ drops metric rows newer than the checkpoint, and continues the update counter.
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 from concurrent.futures.process import BrokenProcessPool
@@ -16,11 +17,11 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig, OmegaConf, open_dict
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
-from ncm_cli.config import to_yaml
+from ncm_cli.config import compose, to_yaml
 from ncm_cli.episode import check_episode_config
 from ncm_cli.errors import NcmError, RunAborted
 from ncm_cli.experiments import runio
@@ -305,12 +306,6 @@ def apply_resume_overrides(stored: DictConfig, plain: list[str]) -> DictConfig:
     """``key=value`` overrides on a run's stored config. A misspelt key is an error, not a new
     key; a key that today's defaults have but the stored config predates (a setting added after
     the run began, e.g. ``episode.frontier_reachability``) may be set."""
-    import copy
-
-    from omegaconf import open_dict
-
-    from ncm_cli.config import compose
-
     stored = copy.deepcopy(stored)
     OmegaConf.set_struct(stored, True)
     if not plain:
