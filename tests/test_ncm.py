@@ -188,6 +188,19 @@ def test_planner_refuses_an_actor_built_for_other_graph_inputs(base_cfg):
             NeuralCoMappingPlanner(planner_cfg(base_cfg), actor=actor(base_cfg, **{key: value}))
 
 
+def test_a_model_may_be_run_with_a_wider_distance_clip_but_not_a_narrower_one(base_cfg):
+    """planner.dist_clip above the trained value widens the distance inputs (same weights, the
+    embedding's MLP past the trained range); below it would cut into what the model learnt on."""
+    trained = make_planner(base_cfg.planner).actor
+    wider = make_planner(planner_cfg(base_cfg, dist_clip=2 * base_cfg.planner.dist_clip)).actor
+    assert wider.arch.dist_clip == 2 * trained.arch.dist_clip
+    assert wider.mgnn.emb_rf.clip == wider.arch.dist_clip
+    for (name, a), (_, b) in zip(trained.state_dict().items(), wider.state_dict().items()):
+        assert torch.equal(a, b), name
+    with pytest.raises(NcmError, match=r"trained with planner.dist_clip=3.0, but the config has planner.dist_clip=2.0"):
+        make_planner(planner_cfg(base_cfg, dist_clip=2.0))
+
+
 def test_sinkhorn_rows_and_columns_normalised_with_dustbin():
     torch.manual_seed(0)
     b, n, m = 3, 4, 9

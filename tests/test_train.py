@@ -18,7 +18,7 @@ from ncm_cli.train.checkpoint import read_checkpoint, restore, save_checkpoint
 from ncm_cli.train.critic import CHANNELS, SCALARS, Critic, critic_obs
 from ncm_cli.train.ppo import PPOSettings, RolloutBatch, chunks, clipped_objective, gae, ppo_update
 from ncm_cli.train.rollout import cycle_rewards
-from ncm_cli.train.trainer import check_training_scenes, train_cli, train_overrides
+from ncm_cli.train.trainer import Trainer, check_training_scenes, train_cli, train_overrides
 from ncm_cli.experiments import runio
 from ncm_cli.types import GridGeometry, OccupancyMap
 
@@ -191,6 +191,30 @@ def test_checkpoint_round_trip(cfg, tmp_path):
     with pytest.raises(NcmError) as err:
         train_cli(None, resume_dir=tmp_path)
     assert "corrupt" in str(err.value) and "\n" not in str(err.value)
+
+
+def test_init_from_a_training_checkpoint_starts_actor_and_critic(cfg, tmp_path):
+    """train.init=<checkpoint.pt>: the fine-tune starts from its actor and its critic (a model file
+    has no critic), may widen planner.dist_clip, and keeps its own optimiser and counters."""
+    actor, data = synthetic_batch(cfg, n=6)
+    critic = Critic.from_cfg(cfg.train)
+    optimizer = torch.optim.Adam(list(actor.parameters()) + list(critic.parameters()), lr=1e-3)
+    ppo_update(actor, critic, optimizer, data, PPOSettings.from_cfg(cfg.train), np.random.default_rng(0))
+    counters = {"update": 7, "env_steps": 100, "episodes": 3, "wall_s": 1.0}
+    (tmp_path / "old").mkdir()
+    save_checkpoint(tmp_path / "old", actor, critic, optimizer, np.random.default_rng(0), counters, cfg)
+    wider = 2 * float(cfg.planner.dist_clip)
+    fine = compose(train_overrides(TINY + [f"train.init={tmp_path / 'old' / 'checkpoint.pt'}", f"planner.dist_clip={wider}"]))
+    trainer = Trainer(fine, tmp_path / "new")
+    assert trainer.actor.arch.dist_clip == wider and trainer.counters["update"] == 0
+    for a, b in zip(list(actor.parameters()) + list(critic.parameters()),
+                    list(trainer.actor.parameters()) + list(trainer.critic.parameters())):
+        assert torch.equal(a, b)
+    assert not trainer.optimizer.state_dict()["state"]
+    # A model file starts the actor only.
+    from_model = Trainer(compose(train_overrides(TINY + [f"train.init={tmp_path / 'old' / 'model.pt'}"])), tmp_path / "m")
+    assert all(torch.equal(a, b) for a, b in zip(actor.parameters(), from_model.actor.parameters()))
+    assert not all(torch.equal(a, b) for a, b in zip(critic.parameters(), from_model.critic.parameters()))
 
 
 def test_tiny_training_run_then_resume(tmp_path):

@@ -21,10 +21,12 @@ hold_goal_order: false    # deterministic only: a plan that hands the robots exa
 replan_on_events: true    # the CoScan triggers (goal reached / no longer a frontier / one goal left)
 threads: 1                # torch CPU threads for the planner: tiny graphs run fastest on one
 
-# Graph inputs (a model must be used with the values it was trained with).
+# Graph inputs (a model must be used with the values it was trained with; dist_clip may be raised).
 history_cell_m: 0.4       # history nodes are de-duplicated on cells of this size
 dist_scale_m: 5.0         # geodesic edge input: 1.0 = this many metres ...
-dist_clip: 3.0            # ... clipped at this value (unreachable history pairs get it too)
+dist_clip: 3.0            # ... clipped at this value (unreachable history pairs get it too). A model
+                          # may run with a larger value than it was trained with (its distance
+                          # embedding goes on past the trained range, same weights), not a smaller one
 history_downsample: 3     # map cells per side of the grid for frontier <-> history-goal fields
                           # (0: the geodesic grid); fields come from whichever set is smaller.
                           # 3 = 30 cm cells on a 10 cm map: walls inflated to >= 5 cells (geodesic.inflate_m 0.2) never leak

@@ -8,6 +8,7 @@ counters and the composed config; see ncm_cli/train/checkpoint.py). The planner 
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import torch
@@ -77,11 +78,18 @@ def resolve_model_path(checkpoint) -> Path:
 
 
 def check_arch(saved: dict, wanted: Arch, path: Path) -> Arch:
-    """The saved architecture, if the configuration asks for the same one."""
+    """The saved architecture, if the configuration asks for the same one.
+
+    One field may differ: ``dist_clip`` may be raised above the value the model was trained with.
+    The distance embedding is a ReLU MLP of the normalised distance, defined for any distance, so a
+    wider clip lets it tell apart distances the trained clip made equal (piecewise linearly past the
+    trained range); it changes no weight. A lower clip would cut into the trained range: refused."""
     try:
         arch = Arch.from_dict(saved)
     except (TypeError, KeyError, ValueError):
         raise NcmError(f"checkpoint {path} has an incompatible architecture record") from None
+    if wanted.dist_clip > arch.dist_clip:
+        arch = replace(arch, dist_clip=wanted.dist_clip)
     mine = wanted.to_dict()
     theirs = arch.to_dict()
     for key in mine:  # Arch fields are named after their planner.* config keys

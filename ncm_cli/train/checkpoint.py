@@ -73,6 +73,21 @@ def checkpoint_config(payload: dict, path: Path) -> DictConfig:
     return cfg
 
 
+def load_init_critic(path: Path, critic: Critic) -> bool:
+    """``train.init``: a training checkpoint starts the critic too, so that the first updates of a
+    fine-tune are not driven by a random value function (a model file has no critic: False). Its
+    optimiser state is not taken; the new run starts its own from the config."""
+    payload = read_payload(path)
+    if payload.get("format") != TRAIN_FORMAT or "critic" not in payload:
+        return False
+    try:
+        critic.load_state_dict(payload["critic"])
+    except (RuntimeError, KeyError, TypeError) as exc:
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise NcmError(f"train.init={path}: its critic does not fit the train.critic_* settings: {first}") from None
+    return True
+
+
 def restore(payload: dict, path: Path, actor: Actor, critic: Critic, optimizer: torch.optim.Optimizer,
             rng: np.random.Generator) -> dict:
     """Load the states into the given objects; the counters."""

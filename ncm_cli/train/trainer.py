@@ -26,8 +26,9 @@ from ncm_cli.episode import check_episode_config
 from ncm_cli.errors import NcmError, RunAborted
 from ncm_cli.experiments import runio
 from ncm_cli.ncm.io import CHECKPOINT_FILE, load_actor, model_payload, resolve_model_path
+from ncm_cli.ncm.model import Arch
 from ncm_cli.ncm.planner import actor_from_cfg
-from ncm_cli.train.checkpoint import checkpoint_config, read_checkpoint, restore, save_checkpoint
+from ncm_cli.train.checkpoint import checkpoint_config, load_init_critic, read_checkpoint, restore, save_checkpoint
 from ncm_cli.train.critic import Critic
 from ncm_cli.train.ppo import PPOSettings, RolloutBatch, ppo_update
 from ncm_cli.train.rollout import RolloutPool, default_workers
@@ -110,15 +111,16 @@ class Trainer:
         self.settings = PPOSettings.from_cfg(self.t)
         torch.manual_seed(int(cfg.seed))
         self.rng = np.random.default_rng(int(cfg.seed))
-        if self.t.init is not None and resume_payload is None:
+        init = resolve_model_path(self.t.init) if self.t.init is not None and resume_payload is None else None
+        if init is not None:
             pc = cfg.planner
-            from ncm_cli.ncm.model import Arch
-
-            self.actor = load_actor(resolve_model_path(self.t.init), Arch.from_cfg(pc), int(pc.sinkhorn_iters), float(pc.dustbin_init))
+            self.actor = load_actor(init, Arch.from_cfg(pc), int(pc.sinkhorn_iters), float(pc.dustbin_init))
         else:
             self.actor = actor_from_cfg(cfg.planner)
         self.actor.eval()
         self.critic = Critic.from_cfg(self.t)
+        if init is not None:
+            load_init_critic(init, self.critic)
         self.optimizer = torch.optim.Adam(
             [
                 {"params": list(self.actor.parameters()), "lr": float(self.t.lr_actor)},
