@@ -1,0 +1,6 @@
+- command: ncm train train.init=runs/train/ncm-default/checkpoint_u70.pt planner.dist_clip=12
+    train.lr_actor=2.5e-4 episode.frontier_reachability=known train.learner_threads=2
+    train.save_every=1 train.scenes=procedural:small,middle,large,mp3d-small,mp3d-middle,mp3d-large:1000-1999
+    out=runs/train/ncm-clip12
+  first_update: 1
+  started_utc: '2026-12-13T19:13:01Z'
