@@ -19,3 +19,10 @@ class RunAborted(Exception):
 
 
 EXIT_RUN_ABORTED = 1
+
+
+def first_line(exc: BaseException) -> str:
+    """The first line of an exception's message (its type name if it has none): library errors
+    span many lines, and bad input gets one."""
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import torch
 
-from ncm_cli.errors import NcmError
+from ncm_cli.errors import NcmError, first_line
 from ncm_cli.experiments.runio import atomic_write
 from ncm_cli.ncm.model import Actor, Arch
 
@@ -105,13 +105,16 @@ def load_actor_state(actor: Actor, state: dict, path: Path) -> None:
     try:
         actor.load_state_dict(state)
     except (RuntimeError, KeyError, TypeError) as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise NcmError(f"checkpoint {path} does not fit the model: {first}") from None
+        raise NcmError(f"checkpoint {path} does not fit the model: {first_line(exc)}") from None
 
 
 def load_actor(path: Path, wanted: Arch, sinkhorn_iters: int, dustbin_init: float) -> Actor:
     """An actor from a model file or a training checkpoint, checked against ``wanted``."""
-    payload = read_payload(path)
+    return actor_from_payload(read_payload(path), path, wanted, sinkhorn_iters, dustbin_init)
+
+
+def actor_from_payload(payload: dict, path: Path, wanted: Arch, sinkhorn_iters: int, dustbin_init: float) -> Actor:
+    """``load_actor`` on a payload already read (``read_payload``) from ``path``."""
     if not isinstance(payload.get("arch"), dict) or not isinstance(payload.get("actor"), dict):
         raise NcmError(f"checkpoint {path} has no actor weights")
     arch = check_arch(payload["arch"], wanted, path)

@@ -24,7 +24,7 @@ import numpy as np
 import yaml
 from PIL import Image, UnidentifiedImageError
 
-from ncm_cli.errors import NcmError
+from ncm_cli.errors import NcmError, first_line
 from ncm_cli.scene._common import clear_border, heights_from_occupancy, seal_diagonal_gaps
 from ncm_cli.types import FREE, OUTSIDE, WALL, GridGeometry, Scene
 
@@ -39,8 +39,7 @@ def read_map_yaml(path: Path) -> dict:
     try:
         meta = yaml.safe_load(path.read_text())
     except (OSError, UnicodeDecodeError, yaml.YAMLError) as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise NcmError(f"cannot parse map YAML {path}: {first}") from None
+        raise NcmError(f"cannot parse map YAML {path}: {first_line(exc)}") from None
     if not isinstance(meta, dict):
         raise NcmError(f"map YAML {path} is not a mapping of keys (image, resolution, origin, ...)")
     return meta

@@ -13,7 +13,7 @@ import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 
-from ncm_cli.errors import NcmError
+from ncm_cli.errors import NcmError, first_line
 from ncm_cli.ncm.io import (
     CHECKPOINT_FILE,
     FORMAT_VERSION,
@@ -73,19 +73,16 @@ def checkpoint_config(payload: dict, path: Path) -> DictConfig:
     return cfg
 
 
-def load_init_critic(path: Path, critic: Critic) -> bool:
-    """``train.init``: a training checkpoint starts the critic too, so that the first updates of a
-    fine-tune are not driven by a random value function (a model file has no critic: False). Its
-    optimiser state is not taken; the new run starts its own from the config."""
-    payload = read_payload(path)
+def load_init_critic(payload: dict, path: Path, critic: Critic) -> None:
+    """``train.init``: a training checkpoint (``payload``, read from ``path``) starts the critic too,
+    so that the first updates of a fine-tune are not driven by a random value function; a model
+    file has no critic. Its optimiser state is not taken; the new run starts its own from the config."""
     if payload.get("format") != TRAIN_FORMAT or "critic" not in payload:
-        return False
+        return
     try:
         critic.load_state_dict(payload["critic"])
     except (RuntimeError, KeyError, TypeError) as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise NcmError(f"train.init={path}: its critic does not fit the train.critic_* settings: {first}") from None
-    return True
+        raise NcmError(f"train.init={path}: its critic does not fit the train.critic_* settings: {first_line(exc)}") from None
 
 
 def restore(payload: dict, path: Path, actor: Actor, critic: Critic, optimizer: torch.optim.Optimizer,
@@ -109,6 +106,5 @@ def restore(payload: dict, path: Path, actor: Actor, critic: Critic, optimizer: 
         rng.bit_generator.state = payload["rng_numpy"]
         torch.set_rng_state(payload["rng_torch"])
     except (RuntimeError, KeyError, TypeError, ValueError) as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise NcmError(f"checkpoint {path} cannot be restored: {first}") from None
+        raise NcmError(f"checkpoint {path} cannot be restored: {first_line(exc)}") from None
     return dict(payload["counters"])

@@ -25,7 +25,7 @@ from ncm_cli.config import compose, to_yaml
 from ncm_cli.episode import check_episode_config
 from ncm_cli.errors import NcmError, RunAborted
 from ncm_cli.experiments import runio
-from ncm_cli.ncm.io import CHECKPOINT_FILE, load_actor, model_payload, resolve_model_path
+from ncm_cli.ncm.io import CHECKPOINT_FILE, actor_from_payload, model_payload, read_payload, resolve_model_path
 from ncm_cli.ncm.model import Arch
 from ncm_cli.ncm.planner import actor_from_cfg
 from ncm_cli.train.checkpoint import checkpoint_config, load_init_critic, read_checkpoint, restore, save_checkpoint
@@ -114,13 +114,14 @@ class Trainer:
         init = resolve_model_path(self.t.init) if self.t.init is not None and resume_payload is None else None
         if init is not None:
             pc = cfg.planner
-            self.actor = load_actor(init, Arch.from_cfg(pc), int(pc.sinkhorn_iters), float(pc.dustbin_init))
+            init_payload = read_payload(init)
+            self.actor = actor_from_payload(init_payload, init, Arch.from_cfg(pc), int(pc.sinkhorn_iters), float(pc.dustbin_init))
         else:
             self.actor = actor_from_cfg(cfg.planner)
         self.actor.eval()
         self.critic = Critic.from_cfg(self.t)
         if init is not None:
-            load_init_critic(init, self.critic)
+            load_init_critic(init_payload, init, self.critic)
         self.optimizer = torch.optim.Adam(
             [
                 {"params": list(self.actor.parameters()), "lr": float(self.t.lr_actor)},
