@@ -120,8 +120,10 @@ def test_sigterm_stops_eval_like_ctrl_c_and_says_how_to_resume(tmp_path):
 
     out = tmp_path / "run"
     proc = subprocess.Popen(
+        # 30 episodes: far longer than the delay below, so the signal always lands mid-run. With one
+        # episode it could finish first on a fast machine, and then the test proved nothing.
         [sys.executable, "-m", "ncm_cli.cli", "eval", "sim=grid", "planner=greedy", "scene=procedural:mp3d-large:0",
-         "log.mcap=false", "--out", str(out)],
+         "--episodes", "30", "log.mcap=false", "--out", str(out)],
         stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
     )
     deadline = time.time() + 60
@@ -133,6 +135,8 @@ def test_sigterm_stops_eval_like_ctrl_c_and_says_how_to_resume(tmp_path):
     assert proc.returncode == 130, stderr
     assert f"resume with `ncm eval resume={out}`" in stderr.replace("\n", "")
     assert "Traceback" not in stderr
+    kept = (out / "episodes.csv").read_text().splitlines()[1:] if (out / "episodes.csv").is_file() else []
+    assert len(kept) < 30  # it stopped early, and what finished was kept
 
 
 @needs_proc
