@@ -134,8 +134,8 @@ def test_sigterm_stops_parallel_workers_promptly(tmp_path):
 
     out = tmp_path / "run"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "ncm_cli.cli", "eval", "sim=grid", "planner=greedy", "scenes=procedural:mp3d-large:0-3",
-         "log.mcap=false", "--jobs", "2", "--out", str(out)],
+        [sys.executable, "-m", "ncm_cli.cli", "eval", "sim=grid", "planner=greedy", "scenes=procedural:mp3d-large:0-15",
+         "log.mcap=false", "--jobs", "2", "--out", str(out)],  # 16 episodes: the signal lands mid-run
         stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
     )
     deadline = time.time() + 60
@@ -146,5 +146,5 @@ def test_sigterm_stops_parallel_workers_promptly(tmp_path):
     sent = time.time()
     _, stderr = proc.communicate(timeout=60)
     assert proc.returncode == 130, stderr
-    assert time.time() - sent < 10  # four mp3d-large episodes would take far longer
+    assert time.time() - sent < 10  # the 16 episodes would take far longer
     assert "resume with" in stderr and "Traceback" not in stderr
