@@ -334,6 +334,35 @@ def test_hold_goal_order_stops_pure_swaps_only():
     assert hold_goal_order(nodes, np.array([0, 1, 2]), np.full((3, 2), -1)).tolist() == [0, 1, 2]  # first plan
 
 
+class GoalSwapCounter:
+    """Episode observer: plans that hand the robots the goals they already had, in a new order."""
+
+    def __init__(self):
+        self.previous, self.swaps = None, 0
+
+    def on_plan(self, step, frontiers, assignment):
+        goals = [tuple(g) for g in assignment.goals.tolist()]
+        if self.previous is not None and goals != self.previous and sorted(goals) == sorted(self.previous):
+            self.swaps += 1
+        self.previous = goals
+
+
+@pytest.mark.slow
+def test_the_default_planner_does_not_swap_far_goals_back_and_forth():
+    """procedural:mp3d-large:2015 (a selection scene) ends with far goals that the network alone
+    reorders plan after plan (22 times); planner.hold_goal_order, the default, keeps them."""
+    from ncm_cli.episode import run_episode
+
+    counts = {}
+    for hold in (False, True):
+        counter = GoalSwapCounter()
+        cfg = compose(["planner=ncm", "sim=grid", "log.mcap=false", f"planner.hold_goal_order={str(hold).lower()}"])
+        result = run_episode(cfg, "procedural:mp3d-large:2015", 0, counter)
+        assert result.done_reason == "complete"
+        counts[hold] = counter.swaps
+    assert counts[False] > 10 and counts[True] == 0, counts
+    assert compose(["planner=ncm"]).planner.hold_goal_order is True
+
 # --------------------------------------------------------------------------- planner on a map
 
 

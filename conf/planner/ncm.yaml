@@ -16,8 +16,10 @@ distance_tiebreak: 0.0    # deterministic only: the Hungarian step scores log Si
                           # x (robot-frontier geodesic metres / dist_scale_m). Beyond dist_scale_m x
                           # dist_clip the network's inputs are all alike; a small value lets the true
                           # distance decide the near-ties there. 0: the network alone (the default)
-hold_goal_order: false    # deterministic only: a plan that hands the robots exactly the goals they
-                          # already have, in another order, keeps the order they have (no goal swapping)
+hold_goal_order: true     # deterministic only: a plan that hands the robots exactly the goals they
+                          # already have, in another order, keeps the order they have. Without it, far
+                          # goals (beyond dist_scale_m x dist_clip the inputs are alike) can be swapped
+                          # plan after plan and never reached. false: always the network's order
 replan_on_events: true    # the CoScan triggers (goal reached / no longer a frontier / one goal left)
 threads: 1                # torch CPU threads for the planner: tiny graphs run fastest on one
 
