@@ -363,6 +363,7 @@ def test_the_default_planner_does_not_swap_far_goals_back_and_forth():
     assert counts[False] > 10 and counts[True] == 0, counts
     assert compose(["planner=ncm"]).planner.hold_goal_order is True
 
+
 # --------------------------------------------------------------------------- planner on a map
 
 
