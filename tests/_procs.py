@@ -42,6 +42,22 @@ def kill_a_worker(proc, wait_s: float = 120.0, settle_s: float = 2.0) -> None:
     os.kill(workers[0], signal.SIGKILL)
 
 
+def terminate_once_started(proc: subprocess.Popen, run_dir: Path, settle_s: float) -> tuple[str, float]:
+    """SIGTERM ``proc`` once it has written ``run_dir``/run.yaml and had ``settle_s`` to work;
+    wait for it. Returns its stderr and the time the signal was sent."""
+    import signal
+    import time
+
+    deadline = time.time() + 60
+    while not (run_dir / "run.yaml").is_file() and time.time() < deadline:  # the run has started
+        time.sleep(0.1)
+    time.sleep(settle_s)
+    proc.send_signal(signal.SIGTERM)
+    sent = time.time()
+    _, stderr = proc.communicate(timeout=60)
+    return stderr, sent
+
+
 def start_ncm(*args: str) -> subprocess.Popen:
     """``ncm <args>`` in a child process, stdout and stderr captured."""
     return subprocess.Popen([sys.executable, "-m", "ncm_cli.cli", *args],

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from _procs import kill_a_worker, needs_proc, start_ncm, stderr_after_a_worker_died
+from _procs import kill_a_worker, needs_proc, start_ncm, stderr_after_a_worker_died, terminate_once_started
 from ncm_cli.config import compose
 from ncm_cli.episode import run_episode
 from ncm_cli.experiments.evaluate import EPISODE_COLUMNS
@@ -115,23 +115,12 @@ def test_bench_episode_json_has_the_figures():
 
 
 def test_sigterm_stops_eval_like_ctrl_c_and_says_how_to_resume(tmp_path):
-    import signal
-    import time
-
     out = tmp_path / "run"
-    proc = subprocess.Popen(
-        # 30 episodes: far longer than the delay below, so the signal always lands mid-run. With one
-        # episode it could finish first on a fast machine, and then the test proved nothing.
-        [sys.executable, "-m", "ncm_cli.cli", "eval", "sim=grid", "planner=greedy", "scene=procedural:mp3d-large:0",
-         "--episodes", "30", "log.mcap=false", "--out", str(out)],
-        stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
-    )
-    deadline = time.time() + 60
-    while not (out / "run.yaml").is_file() and time.time() < deadline:  # the run has started
-        time.sleep(0.1)
-    time.sleep(1.0)
-    proc.send_signal(signal.SIGTERM)
-    _, stderr = proc.communicate(timeout=60)
+    # 30 episodes: far longer than the delay below, so the signal always lands mid-run. With one
+    # episode it could finish first on a fast machine, and then the test proved nothing.
+    proc = start_ncm("eval", "sim=grid", "planner=greedy", "scene=procedural:mp3d-large:0", "--episodes", "30",
+                     "log.mcap=false", "--out", str(out))
+    stderr, _ = terminate_once_started(proc, out, settle_s=1.0)
     assert proc.returncode == 130, stderr
     assert f"resume with `ncm eval resume={out}`" in stderr.replace("\n", "")
     assert "Traceback" not in stderr

@@ -6,11 +6,13 @@ import csv
 import json
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from _procs import start_ncm, terminate_once_started
 from ncm_cli.config import compose
 from ncm_cli.errors import NcmError
 from ncm_cli.experiments.evaluate import run_eval
@@ -129,22 +131,10 @@ def test_summary_has_a_table_per_scene(tmp_path):
 
 
 def test_sigterm_stops_parallel_workers_promptly(tmp_path):
-    import signal
-    import time
-
     out = tmp_path / "run"
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "ncm_cli.cli", "eval", "sim=grid", "planner=greedy", "scenes=procedural:mp3d-large:0-15",
-         "log.mcap=false", "--jobs", "2", "--out", str(out)],  # 16 episodes: the signal lands mid-run
-        stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
-    )
-    deadline = time.time() + 60
-    while not (out / "run.yaml").is_file() and time.time() < deadline:
-        time.sleep(0.1)
-    time.sleep(2.0)
-    proc.send_signal(signal.SIGTERM)
-    sent = time.time()
-    _, stderr = proc.communicate(timeout=60)
+    proc = start_ncm("eval", "sim=grid", "planner=greedy", "scenes=procedural:mp3d-large:0-15",
+                     "log.mcap=false", "--jobs", "2", "--out", str(out))  # 16 episodes: the signal lands mid-run
+    stderr, sent = terminate_once_started(proc, out, settle_s=2.0)
     assert proc.returncode == 130, stderr
     assert time.time() - sent < 10  # the 16 episodes would take far longer
     assert "resume with" in stderr and "Traceback" not in stderr

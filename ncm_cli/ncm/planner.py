@@ -136,7 +136,7 @@ class NeuralCoMappingPlanner(ClassicalPlanner):
         self.distance_tiebreak = float(cfg.get("distance_tiebreak", 0.0))
         if self.distance_tiebreak < 0:
             raise NcmError(f"planner.distance_tiebreak must be >= 0, got {self.distance_tiebreak}")
-        self.hold_goal_order = bool(cfg.get("hold_goal_order", False))
+        self.hold_goal_order = bool(cfg.get("hold_goal_order", True))  # as conf/planner/ncm.yaml
         threads = int(cfg.threads)
         if threads > 0 and torch.get_num_threads() != threads:
             torch.set_num_threads(threads)
