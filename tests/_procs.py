@@ -69,5 +69,5 @@ def stderr_after_a_worker_died(proc: subprocess.Popen) -> str:
     Returns its stderr with the console's line wrapping undone."""
     _, stderr = proc.communicate(timeout=120)
     assert proc.returncode == 1, stderr
-    assert "Traceback" not in stderr and "worker process died" in stderr
+    assert "Traceback" not in stderr and "worker process died" in stderr, stderr
     return stderr.replace("\n", "")

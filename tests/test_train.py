@@ -273,6 +273,23 @@ def test_resume_may_set_a_key_added_after_the_run_began():
     assert "frontier_reachability" not in apply_resume_overrides(stored, ["train.updates=2"]).episode
 
 
+def test_the_weights_reach_the_workers_without_shared_memory_handles(tmp_path):
+    """Tensors pickled for a pool travel as file descriptors fetched from a server thread here,
+    which prints a traceback when a worker dies mid-fetch; the pool ships bytes instead."""
+    from multiprocessing.reduction import ForkingPickler
+
+    from ncm_cli.ncm.io import model_payload
+    from ncm_cli.train.rollout import _actor_for, _weights_as_bytes
+
+    actor = Trainer(compose(train_overrides(TINY)), tmp_path).actor
+    wire = bytes(ForkingPickler.dumps(_weights_as_bytes(model_payload(actor))))
+    assert b"resource_sharer" not in wire and b"rebuild_storage_fd" not in wire
+    assert b"resource_sharer" in bytes(ForkingPickler.dumps(model_payload(actor)))  # what it guards against
+    received = _actor_for(ForkingPickler.loads(wire))
+    for name, tensor in actor.state_dict().items():
+        assert torch.equal(received.state_dict()[name], tensor), name
+
+
 @needs_proc
 def test_a_killed_rollout_worker_is_one_line_and_the_run_resumes(tmp_path):
     run = tmp_path / "run"

@@ -14,6 +14,7 @@ coverage equals the loop's and the critic can see the ground truth.
 
 from __future__ import annotations
 
+import io
 import multiprocessing
 import os
 import time
@@ -108,13 +109,26 @@ def _worker_init() -> None:
     torch.set_num_threads(1)
 
 
+def _weights_as_bytes(payload: dict) -> dict:
+    """``payload`` with its actor weights as ``torch.save`` bytes, for a worker process. Tensors
+    pickled as they are travel as shared-memory file descriptors that each worker fetches from a
+    server thread in this process; a worker killed mid-fetch (out of memory) makes that thread
+    print a traceback over the one-line error."""
+    buffer = io.BytesIO()
+    torch.save(payload["actor"], buffer)
+    return {**payload, "actor": buffer.getvalue()}
+
+
 def _actor_for(payload: dict) -> Actor:
     global _WORKER_ACTOR
     if _WORKER_ACTOR is None or _WORKER_ACTOR[0] != payload["arch"]:
         actor = Actor(Arch.from_dict(payload["arch"]), payload["sinkhorn_iters"], 0.0)
         _WORKER_ACTOR = (payload["arch"], actor)
     actor = _WORKER_ACTOR[1]
-    actor.load_state_dict(payload["actor"])
+    weights = payload["actor"]
+    if isinstance(weights, bytes):
+        weights = torch.load(io.BytesIO(weights), map_location="cpu", weights_only=True)
+    actor.load_state_dict(weights)
     actor.eval()
     return actor
 
@@ -184,6 +198,7 @@ class RolloutPool:
             finally:
                 torch.set_num_threads(threads)
             return out
+        actor_payload = _weights_as_bytes(actor_payload)
         futures = {self._pool.submit(rollout_episode, cfg_container, actor_payload, s, seed): i
                    for i, (s, seed) in enumerate(jobs)}
         results: list[EpisodeRollout | None] = [None] * len(jobs)
