@@ -4,3 +4,6 @@
     out=runs/train/ncm-clip12
   first_update: 1
   started_utc: '2026-12-13T19:13:01Z'
+- command: ncm train resume=runs/train/ncm-clip12
+  first_update: 15
+  started_utc: '2026-12-14T01:36:32Z'
