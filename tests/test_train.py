@@ -283,8 +283,9 @@ def test_the_weights_reach_the_workers_without_shared_memory_handles(tmp_path):
 
     actor = Trainer(compose(train_overrides(TINY)), tmp_path).actor
     wire = bytes(ForkingPickler.dumps(_weights_as_bytes(model_payload(actor))))
-    assert b"resource_sharer" not in wire and b"rebuild_storage_fd" not in wire
-    assert b"resource_sharer" in bytes(ForkingPickler.dumps(model_payload(actor)))  # what it guards against
+    # torch's reducers (any sharing strategy: descriptors on Linux, named files on macOS)
+    assert b"torch.multiprocessing" not in wire
+    assert b"torch.multiprocessing" in bytes(ForkingPickler.dumps(model_payload(actor)))  # what it guards against
     received = _actor_for(ForkingPickler.loads(wire))
     for name, tensor in actor.state_dict().items():
         assert torch.equal(received.state_dict()[name], tensor), name
