@@ -399,6 +399,9 @@ CONVERSION_ERRORS = ("invalid literal for int()", "could not convert string to f
 
 
 def _terminate(signum, frame) -> None:
+    from ncm_cli import stop
+
+    stop.request()  # in case the exception below lands in code that swallows it
     raise KeyboardInterrupt  # SIGTERM (kill, a batch scheduler) stops like Ctrl-C: runs say how to resume
 
 

@@ -128,6 +128,20 @@ def test_sigterm_stops_eval_like_ctrl_c_and_says_how_to_resume(tmp_path):
     assert len(kept) < 30  # it stopped early, and what finished was kept
 
 
+def test_a_stop_request_that_was_swallowed_still_ends_the_episode():
+    """SIGTERM raises KeyboardInterrupt wherever the main thread is; where code swallows it, the
+    flag it also sets stops the episode at its next step instead of letting the run go on."""
+    from ncm_cli import stop
+
+    cfg = compose(["sim=grid", "planner=greedy", "log.mcap=false"])
+    stop.request()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            run_episode(cfg, "procedural:small:0", 0)
+    finally:
+        stop.clear()
+    assert run_episode(cfg, "procedural:small:0", 0).steps > 0  # cleared: episodes run again
+
 @needs_proc
 def test_a_killed_worker_is_one_line_and_keeps_the_run_resumable(tmp_path):
     out = tmp_path / "run"

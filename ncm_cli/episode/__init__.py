@@ -14,6 +14,7 @@ from typing import Protocol
 import numpy as np
 from omegaconf import DictConfig
 
+from ncm_cli import stop
 from ncm_cli.config import robot_spec
 from ncm_cli.controller import Controller
 from ncm_cli.errors import NcmError
@@ -162,6 +163,7 @@ def run_episode(cfg: DictConfig, scene_spec: str, seed: int, observer: EpisodeOb
 
         step = 0
         while True:
+            stop.raise_if_requested()
             robot_cells = geometry.world_to_cell(obs.poses[:, :2])
             has_goal = assignment.has_goal()
             events = ReplanEvents(
