@@ -142,6 +142,7 @@ def test_a_stop_request_that_was_swallowed_still_ends_the_episode():
         stop.clear()
     assert run_episode(cfg, "procedural:small:0", 0).steps > 0  # cleared: episodes run again
 
+
 @needs_proc
 def test_a_killed_worker_is_one_line_and_keeps_the_run_resumable(tmp_path):
     out = tmp_path / "run"
