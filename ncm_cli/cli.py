@@ -14,6 +14,7 @@ from typing import List, Optional
 import typer
 from omegaconf import DictConfig, OmegaConf
 
+from ncm_cli import stop
 from ncm_cli.errors import EXIT_BAD_INPUT, EXIT_RUN_ABORTED, NcmError, RunAborted
 
 app = typer.Typer(
@@ -399,8 +400,6 @@ CONVERSION_ERRORS = ("invalid literal for int()", "could not convert string to f
 
 
 def _terminate(signum, frame) -> None:
-    from ncm_cli import stop
-
     stop.request()  # in case the exception below lands in code that swallows it
     raise KeyboardInterrupt  # SIGTERM (kill, a batch scheduler) stops like Ctrl-C: runs say how to resume
 

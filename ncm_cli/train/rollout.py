@@ -110,10 +110,10 @@ def _worker_init() -> None:
 
 
 def _weights_as_bytes(payload: dict) -> dict:
-    """``payload`` with its actor weights as ``torch.save`` bytes, for a worker process. Tensors
-    pickled as they are travel as shared-memory file descriptors that each worker fetches from a
-    server thread in this process; a worker killed mid-fetch (out of memory) makes that thread
-    print a traceback over the one-line error."""
+    """``payload`` with its actor weights as ``torch.save`` bytes, the one form ``_actor_for``
+    reads. Tensors pickled as they are travel to a worker process as shared-memory file
+    descriptors that it fetches from a server thread in this process; a worker killed mid-fetch
+    (out of memory) makes that thread print a traceback over the one-line error."""
     buffer = io.BytesIO()
     torch.save(payload["actor"], buffer)
     return {**payload, "actor": buffer.getvalue()}
@@ -125,10 +125,7 @@ def _actor_for(payload: dict) -> Actor:
         actor = Actor(Arch.from_dict(payload["arch"]), payload["sinkhorn_iters"], 0.0)
         _WORKER_ACTOR = (payload["arch"], actor)
     actor = _WORKER_ACTOR[1]
-    weights = payload["actor"]
-    if isinstance(weights, bytes):
-        weights = torch.load(io.BytesIO(weights), map_location="cpu", weights_only=True)
-    actor.load_state_dict(weights)
+    actor.load_state_dict(torch.load(io.BytesIO(payload["actor"]), map_location="cpu", weights_only=True))
     actor.eval()
     return actor
 
@@ -186,6 +183,7 @@ class RolloutPool:
 
     def run(self, cfg_container: dict, actor_payload: dict, jobs: list[tuple[str, int]], on_done=None) -> list[EpisodeRollout]:
         """Episodes for ``jobs`` [(scene, seed)], in job order; ``on_done(rollout)`` as each ends."""
+        actor_payload = _weights_as_bytes(actor_payload)
         if self._pool is None:
             threads = torch.get_num_threads()
             out = []
@@ -198,7 +196,6 @@ class RolloutPool:
             finally:
                 torch.set_num_threads(threads)
             return out
-        actor_payload = _weights_as_bytes(actor_payload)
         futures = {self._pool.submit(rollout_episode, cfg_container, actor_payload, s, seed): i
                    for i, (s, seed) in enumerate(jobs)}
         results: list[EpisodeRollout | None] = [None] * len(jobs)
