@@ -7,3 +7,6 @@
 - command: ncm train resume=runs/train/ncm-clip12
   first_update: 15
   started_utc: '2026-12-14T01:36:32Z'
+- command: ncm train resume=runs/train/ncm-clip12
+  first_update: 28
+  started_utc: '2026-12-14T03:57:21Z'
