@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 
 from _procs import kill_a_worker, needs_proc, start_ncm, stderr_after_a_worker_died, terminate_once_started
+from ncm_cli import stop
 from ncm_cli.config import compose
 from ncm_cli.episode import run_episode
 from ncm_cli.experiments.evaluate import EPISODE_COLUMNS
@@ -131,8 +132,6 @@ def test_sigterm_stops_eval_like_ctrl_c_and_says_how_to_resume(tmp_path):
 def test_a_stop_request_that_was_swallowed_still_ends_the_episode():
     """SIGTERM raises KeyboardInterrupt wherever the main thread is; where code swallows it, the
     flag it also sets stops the episode at its next step instead of letting the run go on."""
-    from ncm_cli import stop
-
     cfg = compose(["sim=grid", "planner=greedy", "log.mcap=false"])
     stop.request()
     try:
