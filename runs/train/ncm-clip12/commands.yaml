@@ -10,3 +10,6 @@
 - command: ncm train resume=runs/train/ncm-clip12
   first_update: 28
   started_utc: '2026-12-14T03:57:21Z'
+- command: ncm train resume=runs/train/ncm-clip12
+  first_update: 46
+  started_utc: '2026-12-17T15:15:12Z'
