@@ -13,3 +13,6 @@
 - command: ncm train resume=runs/train/ncm-clip12
   first_update: 46
   started_utc: '2026-12-17T15:15:12Z'
+- command: ncm train resume=runs/train/ncm-clip12
+  first_update: 50
+  started_utc: '2026-12-17T16:23:20Z'
