@@ -9,11 +9,13 @@ import sys
 from pathlib import Path
 
 import pytest
+import torch
 
 from _procs import kill_a_worker, needs_proc, start_ncm, stderr_after_a_worker_died, terminate_once_started
 from ncm_cli import stop
 from ncm_cli.config import compose
 from ncm_cli.episode import run_episode
+from ncm_cli.experiments import host
 from ncm_cli.experiments.evaluate import EPISODE_COLUMNS
 
 REPO = Path(__file__).resolve().parents[1]
@@ -75,10 +77,14 @@ def test_eval_writes_the_tables_and_resumes_without_rerunning(tmp_path):
     for row in rows:
         assert 0.0 <= float(row["coverage"]) <= 1.0
         assert row["done_reason"] in {"complete", "max_steps", "stuck"}
+        assert row["host"] == host.host_label() != ""
     summary = json.loads((out / "summary.json").read_text())
     assert {r["planner"] for r in summary["rows"]} == {"greedy", "coscan"}
     assert all(r["steps_change_pct_vs_best_other"] is not None for r in summary["rows"])
     assert "| size bin | planner |" in (out / "summary.md").read_text()
+    [started] = [json.loads(line) for line in (out / "environment.jsonl").read_text().splitlines()]
+    assert started["host"] == host.host_label() and started["command"].startswith("ncm eval sim=grid")
+    assert {"ncm", "numpy", "torch", "scikit-fmm"} <= set(started["packages"])
 
     # Simulate an interruption: the last episode is lost; resume reruns only that one.
     kept = rows[:-1]
@@ -91,6 +97,8 @@ def test_eval_writes_the_tables_and_resumes_without_rerunning(tmp_path):
     resumed = rows_of(out)
     assert len(resumed) == 4
     assert resumed[:3] == kept  # untouched, wall-clock included: not rerun
+    environments = [json.loads(line) for line in (out / "environment.jsonl").read_text().splitlines()]
+    assert environments[0] == started and environments[1]["command"] == f"ncm eval resume={out}"
     lost, redone = rows[-1], resumed[-1]
     assert {k: v for k, v in lost.items() if k not in CLOCK_COLUMNS} == {
         k: v for k, v in redone.items() if k not in CLOCK_COLUMNS
@@ -105,6 +113,18 @@ def test_eval_bad_scene_is_one_line_and_writes_nothing(tmp_path):
     assert not (out / "episodes.csv").exists()
 
 
+def test_the_host_label_names_the_cpu_and_its_widest_vector_unit(monkeypatch):
+    avx2 = "fpu sse2 avx avx2 fma"
+    monkeypatch.setattr(host, "_cpuinfo", lambda: {"model name": "Example CPU", "flags": avx2})
+    assert host.host_label() == "Example CPU (avx2)"
+    monkeypatch.setattr(host, "_cpuinfo", lambda: {"model name": "Example CPU", "flags": f"{avx2} avx512f avx512bw"})
+    assert host.vector_level() == "avx2"  # torch's AVX512 kernels need VL and DQ too
+    monkeypatch.setattr(host, "_cpuinfo", lambda: {"flags": f"{avx2} avx512f avx512bw avx512vl avx512dq"})
+    assert host.vector_level() == "avx512" and host.cpu_model() != ""
+    monkeypatch.setattr(host, "_cpuinfo", lambda: {"flags": "fpu sse2"})
+    assert host.vector_level() == "sse"
+
+
 def test_bench_episode_json_has_the_figures():
     proc = ncm("bench", "episode", "--steps", "20", "--json")
     assert proc.returncode == 0, proc.stderr
@@ -113,6 +133,10 @@ def test_bench_episode_json_has_the_figures():
         assert result[backend]["robot_steps_per_s"] > 0 and result[backend]["steps"] == 20
     assert set(result["plan_ms"]) == {"greedy", "voronoi", "mtsp", "coscan"}
     assert all(ms > 0 for ms in result["plan_ms"].values())
+    record = result["host"]  # figures are comparable only on like hosts
+    assert record["cpu"] == host.cpu_model() and record["vector_level"] == host.vector_level()
+    assert record["cpu_count"] >= 1 and record["torch"] == torch.__version__
+    assert record["torch_cpu_capability"] == torch.backends.cpu.get_cpu_capability() != ""
 
 
 def test_sigterm_stops_eval_like_ctrl_c_and_says_how_to_resume(tmp_path):

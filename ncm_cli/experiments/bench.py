@@ -3,6 +3,9 @@
 - ``bench sim``: simulator robot-steps per second per backend (random actions, depth included).
 - ``bench episode``: the whole loop (sim + mapping + planning) in robot-steps per second per
   backend, and the global planning time of every classical planner.
+
+Every result carries a ``host`` record (CPU, vector unit, cores, torch's kernel level): the same
+code has given figures a third apart here on different days, so a figure means little without it.
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from ncm_cli.config import with_group, with_values
+from ncm_cli.experiments.host import host_record
 
 
 def bench_sim_cli(cfg: DictConfig, steps: int | None, as_json: bool) -> dict:
@@ -66,6 +70,7 @@ def bench_episode_cli(cfg: DictConfig, steps: int | None, as_json: bool) -> dict
 
 
 def _emit(result: dict, as_json: bool, title: str) -> None:
+    result = {**result, "host": host_record()}
     if as_json:
         sys.stdout.write(json.dumps(result) + "\n")
         return

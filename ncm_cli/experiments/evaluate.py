@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import multiprocessing
 import re
+import shlex
 from collections import defaultdict
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
@@ -18,12 +19,13 @@ from rich.table import Table
 from ncm_cli.config import to_yaml
 from ncm_cli.errors import NcmError, RunAborted
 from ncm_cli.experiments import runio
+from ncm_cli.experiments.host import environment_line, host_label
 from ncm_cli.planners.registry import planner_label
 
 EPISODE_COLUMNS = [
     "scene", "area_m2", "size_bin", "planner", "robots", "seed", "sim", "steps", "coverage", "done_reason",
     "plan_ms_mean", "plan_ms_p95", "path_length_m", "collisions", "wall_s",
-    "steps_to_90", "steps_to_95", "overlap_ratio", "explored_m2", "plans", "scene_spec",
+    "steps_to_90", "steps_to_95", "overlap_ratio", "explored_m2", "plans", "scene_spec", "host",
 ]
 BIN_ORDER = ["small", "middle", "large", "mp3d-small", "mp3d-middle", "mp3d-large"]
 
@@ -44,6 +46,7 @@ def _episode_job(cfg_container: dict, scene_spec: str, seed: int, run_dir: str |
         result = run_episode(cfg, scene_spec, seed)
     row = result.row()
     row["scene_spec"] = scene_spec
+    row["host"] = host_label()  # the worker's: a resumed run may span machines
     return row
 
 
@@ -105,6 +108,8 @@ def run_eval(configs: list[DictConfig], overrides: list[str], run_dir: Path | No
     if not resuming:
         runio.save_run_spec(run_dir, command, overrides, {"planners": labels})
         runio.atomic_write_text(run_dir / "config.yaml", "\n---\n".join(to_yaml(c) for c in configs))
+    # One line per start and resume: a rerun on another machine or release can differ (host.py).
+    runio.append_line(run_dir / runio.ENVIRONMENT_FILE, environment_line(shlex.join(runio.COMMAND_LINE) or f"ncm {command}"))
     total = len(jobs) + len(done)
     console.print(
         f"[bold]ncm {command}[/]: {len(scene_specs)} scene(s) x {len(seeds)} seed(s) x {len(configs)} planner(s) "

@@ -18,6 +18,7 @@ import yaml
 from ncm_cli.errors import NcmError
 
 RUN_FILE = "run.yaml"  # the overrides a run was composed from; its presence marks a run dir
+ENVIRONMENT_FILE = "environment.jsonl"  # one JSON line per start or resume: host, Python, package versions
 COMMAND_LINE: list[str] = []  # ``ncm ...`` as typed, set by the CLI entry point (empty when called from Python)
 
 
@@ -41,6 +42,15 @@ def atomic_write(path: Path, write: Callable[[IO], None], binary: bool = False) 
 
 def atomic_write_text(path: Path, text: str) -> None:
     atomic_write(path, lambda handle: handle.write(text))
+
+
+def append_line(path: Path, line: str) -> None:
+    """``line`` after the file's present bytes (kept as they are, even unreadable), atomically."""
+    path = Path(path)
+    old = path.read_bytes() if path.is_file() else b""
+    if old and not old.endswith(b"\n"):
+        old += b"\n"
+    atomic_write(path, lambda handle: handle.write(old + line.encode("utf-8") + b"\n"), binary=True)
 
 
 def write_csv(path: Path, rows: list[dict], columns: list[str]) -> None:
