@@ -109,7 +109,7 @@ def run_eval(configs: list[DictConfig], overrides: list[str], run_dir: Path | No
         runio.save_run_spec(run_dir, command, overrides, {"planners": labels})
         runio.atomic_write_text(run_dir / "config.yaml", "\n---\n".join(to_yaml(c) for c in configs))
     # One line per start and resume: a rerun on another machine or release can differ (host.py).
-    runio.append_line(run_dir / runio.ENVIRONMENT_FILE, environment_line(shlex.join(runio.COMMAND_LINE) or f"ncm {command}"))
+    runio.append_text(run_dir / runio.ENVIRONMENT_FILE, environment_line(shlex.join(runio.COMMAND_LINE) or f"ncm {command}"))
     total = len(jobs) + len(done)
     console.print(
         f"[bold]ncm {command}[/]: {len(scene_specs)} scene(s) x {len(seeds)} seed(s) x {len(configs)} planner(s) "

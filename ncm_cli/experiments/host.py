@@ -10,6 +10,7 @@ start or resume adds its environment (host, Python, package versions) to the run
 from __future__ import annotations
 
 import datetime
+import functools
 import json
 import os
 import platform
@@ -19,6 +20,7 @@ from importlib import metadata
 AVX512 = {"avx512f", "avx512bw", "avx512vl", "avx512dq"}  # what torch's AVX512 kernels need
 
 
+@functools.lru_cache(maxsize=1)  # the CPU does not change under a process; read the file once
 def _cpuinfo() -> dict[str, str]:
     """The first processor's fields of /proc/cpuinfo (empty where there is none)."""
     fields: dict[str, str] = {}
@@ -90,11 +92,16 @@ def package_versions(distribution: str = "ncm") -> dict[str, str]:
     return versions
 
 
+def utc_stamp() -> str:
+    """Now, as the run files write it: ``2026-12-17T19:07:16Z``."""
+    return datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+
+
 def environment_line(command: str) -> str:
     """One JSON line for a run directory's ``environment.jsonl``: when, which command line, where,
     with which packages."""
     record = {
-        "started_utc": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
+        "started_utc": utc_stamp(),
         "command": command,
         "host": host_label(),
         "cpu_count": os.cpu_count() or 0,

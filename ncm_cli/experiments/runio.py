@@ -44,13 +44,15 @@ def atomic_write_text(path: Path, text: str) -> None:
     atomic_write(path, lambda handle: handle.write(text))
 
 
-def append_line(path: Path, line: str) -> None:
-    """``line`` after the file's present bytes (kept as they are, even unreadable), atomically."""
+def append_text(path: Path, text: str) -> None:
+    """``text`` (on lines of its own) after the file's present bytes, which stay as they are (even
+    unreadable, or edited by hand), atomically."""
     path = Path(path)
     old = path.read_bytes() if path.is_file() else b""
     if old and not old.endswith(b"\n"):
         old += b"\n"
-    atomic_write(path, lambda handle: handle.write(old + line.encode("utf-8") + b"\n"), binary=True)
+    new = text.encode("utf-8") + (b"" if text.endswith("\n") else b"\n")
+    atomic_write(path, lambda handle: handle.write(old + new), binary=True)
 
 
 def write_csv(path: Path, rows: list[dict], columns: list[str]) -> None:

@@ -25,7 +25,7 @@ from ncm_cli.config import compose, to_yaml
 from ncm_cli.episode import check_episode_config
 from ncm_cli.errors import NcmError, RunAborted
 from ncm_cli.experiments import runio
-from ncm_cli.experiments.host import host_label, package_versions
+from ncm_cli.experiments.host import host_label, package_versions, utc_stamp
 from ncm_cli.ncm.io import CHECKPOINT_FILE, actor_from_payload, model_payload, read_payload, resolve_model_path
 from ncm_cli.ncm.model import Arch
 from ncm_cli.ncm.planner import actor_from_cfg
@@ -289,7 +289,6 @@ def record_command(run_dir: Path, first_update: int) -> None:
     new ``train.scenes``) keeps the exact sequence of commands that produced its model. The file
     is only ever appended to, so notes written into it by hand stay."""
     import shlex
-    from datetime import datetime, timezone
 
     import yaml
 
@@ -297,16 +296,12 @@ def record_command(run_dir: Path, first_update: int) -> None:
     entry = {
         "command": shlex.join(argv) if argv else "(called from Python, not the ncm command line)",
         "first_update": int(first_update),
-        "started_utc": datetime.now(timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
+        "started_utc": utc_stamp(),
         # Another machine or package release can round differently (experiments/host.py).
         "host": host_label(),
         "packages": package_versions(),
     }
-    path = Path(run_dir) / COMMANDS_FILE
-    before = path.read_text(encoding="utf-8") if path.is_file() else ""
-    if before and not before.endswith("\n"):
-        before += "\n"
-    runio.atomic_write_text(path, before + yaml.safe_dump([entry], sort_keys=False))
+    runio.append_text(Path(run_dir) / COMMANDS_FILE, yaml.safe_dump([entry], sort_keys=False))
 
 
 def apply_resume_overrides(stored: DictConfig, plain: list[str]) -> DictConfig:
