@@ -10,6 +10,7 @@ defaults:
   - episode: default
   - log: default
   - train: default
+  - gym: default
   - _self_
 
 # One scene (procedural:<bin>:<seed>, a ROS map YAML, or a mesh) ...
@@ -17,6 +18,10 @@ scene: procedural:middle:0
 # ... or a scene set for sweeps: a directory, a glob, a comma list, or procedural:<bins>:<seeds>
 # (e.g. procedural:small,middle:0-4). `ncm eval` runs `scenes` unless `scene=` is given.
 scenes: procedural:small,middle,large:0
+
+# `ncm eval` with no planner= runs these: the bundled NeuralCoMapping model against CoScan.
+eval:
+  planners: [ncm, coscan]
 
 robots: 3
 seed: 0
@@ -99,6 +104,20 @@ generalize:
   robots: [2, 3, 5, 7, 9]
   planners: [ncm, coscan]                         # overridden by planner=a,b
   scenes: procedural:mp3d-small,mp3d-middle:0-2   # used unless scenes= / scene= is given
+
+# Figures that `ncm eval` / `generalize` / `ablate` / `train` write beside their tables
+# (ncm_cli/experiments/plots.py).
+plots:
+  dpi: 100                  # pixels per inch of the PNGs (figures are sized in inches)
+  band: [0, 100]            # spread drawn around each mean: these percentiles over episodes
+                            # ([0, 100]: min-max; [25, 75]: the interquartile range)
+  smooth_updates: 10        # training curve: trailing mean over this many updates beside the raw values
+  colors:                   # one colour per planner label in every figure; other labels
+    greedy: "#8c564b"       # (ncm-<variant>, custom labels) get a fixed one from their name
+    voronoi: "#9467bd"
+    mtsp: "#2ca02c"
+    coscan: "#1f77b4"
+    ncm: "#d62728"
 
 bench:
   steps: 600              # steps per scene and backend (bench sim) / per episode run (bench episode)

@@ -62,7 +62,8 @@ def _validate(cfg: DictConfig) -> None:
 
 def _sweep_configs(planners: list[str], overrides: list[str]) -> list[DictConfig]:
     """One config per planner. In a sweep, a `planner.KEY=...` override goes to the planners
-    that have KEY (`planner=ncm,coscan planner.checkpoint=m.pt`); a key none of them has is an error."""
+    that have KEY (`planner=ncm,coscan planner.checkpoint=m.pt`); a key none of them has is an error.
+    `+planner.KEY=...` goes to the planners that lack KEY."""
     from ncm_cli.config import compose
 
     if len(planners) <= 1:
@@ -78,12 +79,17 @@ def _sweep_configs(planners: list[str], overrides: list[str]) -> list[DictConfig
     shared = [o for o in overrides if not o.lstrip("+~").startswith("planner.")]
     specific = [o for o in overrides if o.lstrip("+~").startswith("planner.")]
     bases = {p: compose(shared + [f"planner={p}"]) for p in planners}
+
+    def applies(base: DictConfig, item: str) -> bool:
+        # `+planner.KEY=v` adds a key (a custom planner's own setting) to the planners that lack it.
+        return not has(base, item) if item.startswith("+") and not item.startswith("++") else has(base, item)
+
     for item in specific:
-        if not any(has(b, item) for b in bases.values()):
+        if not any(applies(b, item) for b in bases.values()):
             raise NcmError(f"unknown config key '{item.split('=', 1)[0]}' for planners {', '.join(planners)}")
     configs = []
     for p, base in bases.items():
-        cfg = compose(shared + [f"planner={p}"] + [o for o in specific if has(base, o)])
+        cfg = compose(shared + [f"planner={p}"] + [o for o in specific if applies(base, o)])
         _validate(cfg)
         configs.append(cfg)
     return configs
@@ -113,6 +119,9 @@ def eval_command(
     given = _option_overrides(robots=robots, seed=seed, episodes=episodes, out=out) + list(overrides or [])
     run_dir, given = _resume_overrides(given, "eval")
     given = _default_scenes(given, None)
+    if not any(o.startswith("planner=") for o in given):
+        # Recorded in run.yaml like a given override, so that a resume runs the same planners.
+        given = given + [f"planner={','.join(_eval_planners(given))}"]
     planners, rest = split_sweep(given, "planner")
     if jobs is not None:
         rest.append(f"jobs={jobs}")
@@ -150,6 +159,15 @@ def train_command(
     train_cli(cfg)
 
 
+def _eval_planners(given: list[str]) -> list[str]:
+    from ncm_cli.config import compose
+
+    planners = list(compose([o for o in given if not o.lstrip("+~").startswith("planner.")]).eval.planners)
+    if not planners:
+        raise NcmError("eval.planners is empty; name the planners with planner=a,b")
+    return [str(p) for p in planners]
+
+
 def _resume_overrides(given: list[str], command: str) -> tuple[Path | None, list[str]]:
     """``resume=<dir>``: the run dir and the overrides it was started with (its ``out=`` kept)."""
     from ncm_cli.experiments import runio
@@ -162,7 +180,10 @@ def _resume_overrides(given: list[str], command: str) -> tuple[Path | None, list
         raise NcmError(f"resume= continues a run with its own settings; drop {' '.join(given)!r} (only --jobs may change)")
     run_dir = Path(resume[0])
     spec = runio.load_run_spec(run_dir, command)
-    return run_dir, [o for o in spec["overrides"] if not o.startswith("out=")] + [f"out={run_dir}"]
+    recorded = [o for o in spec["overrides"] if not o.startswith("out=")]
+    if command == "eval" and not any(o.startswith("planner=") for o in recorded):
+        recorded.append("planner=coscan")  # a run from before eval.planners ran the config's default planner
+    return run_dir, recorded + [f"out={run_dir}"]
 
 
 def _default_scenes(given: list[str], scenes: str | None) -> list[str]:

@@ -53,8 +53,10 @@ def test_unknown_key_is_named():
 def test_cfg_prints_the_composed_config_in_any_working_directory(tmp_path):
     proc = ncm("eval", "--robots", "9", "sim=grid", "seed=3", "--cfg", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
-    cfg = yaml.safe_load(proc.stdout)
-    assert cfg["robots"] == 9 and cfg["seed"] == 3 and cfg["sim"]["name"] == "grid"
+    docs = list(yaml.safe_load_all(proc.stdout))
+    # Plain `ncm eval` runs eval.planners: the bundled model against CoScan.
+    assert [d["planner"]["name"] for d in docs] == ["ncm", "coscan"]
+    assert all(d["robots"] == 9 and d["seed"] == 3 and d["sim"]["name"] == "grid" for d in docs)
 
 
 def test_planner_comma_list_composes_one_config_per_planner():

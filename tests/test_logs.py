@@ -349,6 +349,18 @@ def test_replay_summary_matches_the_episode(logged):
     assert "max_steps" in text and "step cap was reached at step 120" in text
     assert "frontiers left" in text and "truncated" not in text
     assert any(block in text for block in "▁▂▃▄▅▆▇█")
+    for label in ("scene", "steps", "coverage", "done", "why it ended", "frontiers left", "plans / maps"):
+        assert len(re.findall(rf"^{re.escape(label)}  ", text, re.M)) == 1, (label, text)
+
+
+def test_a_log_with_no_step_says_so_plainly(tmp_path):
+    path = tmp_path / "full.mcap"
+    write_log(path, "log.chunk_size_kb=8", steps=200, plan_every=20)
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(path.read_bytes()[:300])
+    text = replay_text(cut)
+    assert re.search(r"^steps +0 +\(no step was logged\)", text, re.M), text
+    assert "from the no step" not in text
 
 
 def test_truncated_logs_replay_up_to_the_last_complete_chunk(tmp_path):

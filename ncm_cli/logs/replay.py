@@ -16,6 +16,7 @@ from ncm_cli.logs.reader import EpisodeLog, read_log
 BLOCKS = "▁▂▃▄▅▆▇█"
 SPARK_WIDTH = 60
 FRONTIERS_LISTED = 8
+NO_STEP = "no step was logged"
 
 
 def log_settings(cfg: DictConfig | None = None) -> DictConfig:
@@ -46,7 +47,7 @@ def final_numbers(log: EpisodeLog) -> tuple[int, float | None, str]:
     if log.metrics:
         last = log.metrics[-1]
         return int(last["step"]), float(last["coverage"]), "last metrics message: the log has no end"
-    return 0, None, "no step was logged"
+    return 0, None, NO_STEP
 
 
 def end_explanation(log: EpisodeLog) -> str:
@@ -83,7 +84,11 @@ def summary_table(log: EpisodeLog) -> Table:
     seed = log.info("seed")
     table.add_row("sim / seed", f"{log.info('sim', '?')} / {seed if seed not in (None, '') else '?'}")
     steps, coverage, source_of = final_numbers(log)
-    table.add_row("steps", f"{steps}" + ("" if log.end is not None else f"  [yellow](from the {source_of})[/]"))
+    if log.end is None:
+        where = source_of if source_of == NO_STEP else f"from the {source_of}"
+        table.add_row("steps", f"{steps}  [yellow]({where})[/]")
+    else:
+        table.add_row("steps", str(steps))
     table.add_row("coverage", "?" if coverage is None else f"{coverage:.1%} ({round(coverage, 5)})")
     if log.metrics:
         last = log.metrics[-1]

@@ -1,6 +1,20 @@
-"""Planner name (``planner.name`` in conf/planner/<name>.yaml) -> class."""
+"""Planner name (``planner.name`` in conf/planner/<name>.yaml) -> class.
+
+``planner=custom`` builds a user's planner from ``planner.target``: ``module:Class`` (the
+import-path form of Python entry points), or the name of an entry point in the ``ncm.planners``
+group, which an installed package declares in its metadata:
+
+    [project.entry-points."ncm.planners"]
+    frontier-lottery = "my_pkg.planners:FrontierLottery"
+
+Nothing is imported from a file path: a target must be importable as a module, as
+``importlib.metadata`` entry points are.
+"""
 
 from __future__ import annotations
+
+import importlib
+from importlib.metadata import entry_points
 
 from omegaconf import DictConfig
 
@@ -18,13 +32,61 @@ def _ncm(cfg_planner: DictConfig) -> GlobalPlanner:  # imports torch only when t
     return NeuralCoMappingPlanner(cfg_planner)
 
 
-# Further planners (the learned one) register by adding an entry here.
+ENTRY_POINT_GROUP = "ncm.planners"
+
+
+def _installed_planners() -> dict[str, str]:
+    return {ep.name: ep.value for ep in entry_points(group=ENTRY_POINT_GROUP)}
+
+
+def resolve_target(target: object) -> type[GlobalPlanner]:
+    """The GlobalPlanner subclass that ``planner.target`` names; NcmError (one line) otherwise."""
+    if target in (None, ""):
+        installed = ", ".join(sorted(_installed_planners())) or "none installed"
+        raise NcmError(
+            "planner=custom needs planner.target=module:Class (a GlobalPlanner subclass) "
+            f"or an '{ENTRY_POINT_GROUP}' entry point name ({installed})"
+        )
+    spec = str(target)
+    if ":" not in spec:
+        installed = _installed_planners()
+        if spec not in installed:
+            names = ", ".join(sorted(installed)) or "none installed"
+            raise NcmError(
+                f"planner.target={spec!r} is neither module:Class nor an '{ENTRY_POINT_GROUP}' entry point ({names})"
+            )
+        spec = installed[spec]
+    module_name, _, attr = spec.partition(":")
+    try:
+        module = importlib.import_module(module_name)
+    except Exception as exc:  # any failure inside the user's module is reported, not raised
+        hint = " (is it installed, or on PYTHONPATH, e.g. PYTHONPATH=. ncm eval ...?)" if isinstance(exc, ImportError) else ""
+        raise NcmError(f"planner.target={target!r}: cannot import {module_name!r}: {type(exc).__name__}: {exc}{hint}") from None
+    obj = module
+    for part in attr.split(".") if attr else []:
+        obj = getattr(obj, part, None)
+        if obj is None:
+            raise NcmError(f"planner.target={target!r}: module {module_name!r} has no attribute {attr!r}")
+    if not (isinstance(obj, type) and issubclass(obj, GlobalPlanner)):
+        raise NcmError(f"planner.target={target!r} is not a subclass of ncm_cli.planners.GlobalPlanner")
+    if getattr(obj, "__abstractmethods__", None):
+        missing = ", ".join(sorted(obj.__abstractmethods__))
+        raise NcmError(f"planner.target={target!r} does not implement {missing} of GlobalPlanner")
+    return obj
+
+
+def _custom(cfg_planner: DictConfig) -> GlobalPlanner:
+    return resolve_target(cfg_planner.get("target"))(cfg_planner)
+
+
+# Built-in planners; users' planners come in through planner=custom (above), not by editing this.
 PLANNERS: dict[str, type[GlobalPlanner]] = {
     "greedy": GreedyPlanner,
     "voronoi": VoronoiPlanner,
     "mtsp": MTSPPlanner,
     "coscan": CoScanPlanner,
     "ncm": _ncm,
+    "custom": _custom,
 }
 
 
@@ -40,4 +102,10 @@ def make_planner(cfg_planner: DictConfig) -> GlobalPlanner:
 def planner_label(cfg_planner: DictConfig) -> str:
     """The name results, tables and logs give this planner: ``label`` if set, else ``name``."""
     label = cfg_planner.get("label")
-    return str(label) if label not in (None, "") else str(cfg_planner.get("name"))
+    if label not in (None, ""):
+        return str(label)
+    if cfg_planner.get("name") == "custom" and cfg_planner.get("target") not in (None, ""):
+        # The class name (`my_pkg.planners:MyPlanner` -> MyPlanner), so two custom planners of
+        # one sweep get distinct labels; an entry point's name is already a label.
+        return str(cfg_planner.target).replace(":", ".").rsplit(".", 1)[-1]
+    return str(cfg_planner.get("name"))
