@@ -45,7 +45,11 @@ scene_loading:
   unknown_is_solid: true    # map_server "unknown" pixels block the robots
   ros_occupied_thresh: 0.65 # map_server defaults, used when a map YAML leaves them out
   ros_free_thresh: 0.196
-  start_separation_m: 3.0   # pairwise geodesic distance between start poses is below this
+  start_separation_m: null  # pairwise geodesic distance between start poses is below this; null: scale
+                            # with the team (ncm_cli/scene/starts.py): max(start_separation_min_m,
+                            # start_cluster_slack x the diameter of the team's bodies packed in a disc)
+  start_separation_min_m: 3.0  # the paper's 3 m: teams of up to 17 robots start within it
+  start_cluster_slack: 1.5  # walls, doors and furniture: a cluster needs this much more room than a disc
   start_clearance_m: 0.25   # free radius a start cell needs around the robot centre
   start_margin_m: 0.1       # gap between robot bodies at the start (centres >= 2 * radius + this)
   start_attempts: 12        # start clusters tried before giving up on placing all robots

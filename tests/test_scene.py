@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import skfmm
+from omegaconf import OmegaConf
 from PIL import Image
 from scipy import ndimage
 
@@ -26,6 +27,7 @@ from ncm_cli.scene import (
     scene_stats,
     size_bin,
 )
+from ncm_cli.scene.starts import start_separation
 from ncm_cli.types import FREE, OUTSIDE, WALL
 
 REPO = Path(__file__).resolve().parents[1]
@@ -309,12 +311,33 @@ def _check_starts(scene, poses, cfg):
     room = ndimage.distance_transform_edt(scene.free) * res - res / 2
     assert np.all(room[cells[:, 0], cells[:, 1]] >= sl.start_clearance_m - 1e-9)
     gap = 2 * cfg.robot.radius + sl.start_margin_m
-    for i in range(n):
+    sep = start_separation(sl, n, gap)
+    apart = np.hypot(*(poses[:, None, :2] - poses[None, :, :2]).transpose(2, 0, 1))
+    assert np.all(apart[~np.eye(n, dtype=bool)] >= gap - 1e-9)
+    # Geodesics from a handful of robots: with 100 robots a field per robot takes too long.
+    for i in np.linspace(0, n - 1, min(n, 9)).astype(int):
         geo = _free_geodesic(scene, cells[i])
-        for j in range(n):
-            if i != j:
-                assert geo[tuple(cells[j])] < sl.start_separation_m
-                assert np.hypot(*(poses[i, :2] - poses[j, :2])) >= gap - 1e-9
+        assert np.all(geo[cells[:, 0], cells[:, 1]] < sep)
+
+
+def test_the_start_separation_scales_with_the_team_and_an_explicit_value_wins(cfg):
+    sl, gap = cfg.scene_loading, 2 * cfg.robot.radius + cfg.scene_loading.start_margin_m
+    assert sl.start_separation_m is None
+    assert start_separation(sl, 3, gap) == start_separation(sl, 17, gap) == sl.start_separation_min_m == 3.0
+    assert start_separation(sl, 18, gap) > 3.0
+    assert 7.0 < start_separation(sl, 100, gap) < 7.5
+    explicit = OmegaConf.merge(sl, {"start_separation_m": 4.0})
+    assert start_separation(explicit, 100, gap) == 4.0
+    with pytest.raises(NcmError, match="start_separation_m must be > 0"):
+        start_separation(OmegaConf.merge(sl, {"start_separation_m": 0.0}), 3, gap)
+
+
+def test_a_hundred_robots_start_as_a_compact_cluster_on_an_mp3d_large_scene(cfg):
+    scene = load_scene("procedural:mp3d-large:0", cfg)
+    poses = sample_start_poses(scene, 100, np.random.default_rng(0), cfg)
+    _check_starts(scene, poses, cfg)
+    spread = np.hypot(*(poses[:, :2] - poses[:, :2].mean(axis=0)).T).max()
+    assert spread < start_separation(cfg.scene_loading, 100, 2 * cfg.robot.radius + cfg.scene_loading.start_margin_m)
 
 
 @pytest.mark.parametrize("spec, n", [("procedural:middle:0", 3), ("procedural:mp3d-large:2", 9), ("procedural:small:4", 9)])

@@ -11,6 +11,14 @@ anchor never leaves a disc of twice the separation around it, so the window chan
 
 When a greedy random placement runs out of room, the next attempts pack robots compactly
 (each new robot as close as possible to those placed) before giving up with an NcmError.
+
+The separation scales with the team unless ``start_separation_m`` is set: N bodies whose centres
+are ``2 * radius + start_margin_m`` apart fill a disc of diameter about
+``gap * 2 * sqrt(N * sqrt(3)/2 / pi)`` when hexagonally packed, and a building's walls and
+furniture need ``start_cluster_slack`` times that. Below ``start_separation_min_m`` (the paper's
+3 m, which 17 robots fit) the separation stays at that minimum, so small teams start as in the
+paper. With 100 robots it is 7.2 m, which every procedural scene tried fits (mp3d-large seeds 0-1,
+mp3d-middle 0, large 0, three start seeds each), and 5 m fits none.
 """
 
 from __future__ import annotations
@@ -33,9 +41,9 @@ def sample_start_poses(scene: Scene, n_robots: int, rng: np.random.Generator, cf
     sl = section(cfg, "scene_loading")
     robot = section(cfg, "robot") if cfg is not None and "robot" in cfg else None
     radius = float(robot.radius) if robot is not None else RobotSpec().radius
-    sep = float(sl.start_separation_m)
     clearance = max(float(sl.start_clearance_m), radius)
     min_gap = 2.0 * radius + float(sl.start_margin_m)
+    sep = start_separation(sl, int(n_robots), min_gap)
     attempts = max(1, int(sl.start_attempts))
     n = int(n_robots)
     if n < 1:
@@ -60,6 +68,20 @@ def sample_start_poses(scene: Scene, n_robots: int, rng: np.random.Generator, cf
         f"< {sep:g} m, {clearance:g} m clearance and {min_gap:.2f} m between centres "
         "(use fewer robots or raise scene_loading.start_separation_m)"
     )
+
+
+def start_separation(scene_loading, n_robots: int, min_gap_m: float) -> float:
+    """``start_separation_m`` if set, else the team-size rule of the module docstring."""
+    explicit = scene_loading.get("start_separation_m")
+    if explicit is not None:
+        sep = float(explicit)
+    else:
+        packed_diameter = min_gap_m * 2.0 * np.sqrt(max(1, n_robots) * (np.sqrt(3.0) / 2.0) / np.pi)
+        sep = max(float(scene_loading.get("start_separation_min_m", 3.0)),
+                  float(scene_loading.get("start_cluster_slack", 1.5)) * packed_diameter)
+    if not sep > 0:
+        raise NcmError(f"scene_loading.start_separation_m must be > 0, got {explicit!r}")
+    return sep
 
 
 def ground_truth_open(scene: Scene, start_poses: np.ndarray) -> np.ndarray:
