@@ -22,7 +22,7 @@ from pathlib import Path
 from omegaconf import DictConfig, OmegaConf
 
 from ncm_cli.errors import NcmError
-from ncm_cli.experiments import runio
+from ncm_cli.experiments import plots, runio
 from ncm_cli.experiments.evaluate import group_means, run_eval
 
 SELECTOR_KEYS = ("affinity", "history", "obstacle_resistance")
@@ -197,8 +197,13 @@ def run_ablate(base: DictConfig, variants: list[Variant], configs: list[DictConf
     runio.write_json(run_dir / "ablation.json", {"variants": table, "skipped": skipped})
     text = ablation_markdown(table, skipped)
     runio.atomic_write_text(run_dir / "ablation.md", text)
+    figures = plots.draw_safely("ablation figure", lambda: [plots.ablation_figure(
+        table, rows, skipped, run_dir / plots.ABLATION_FIGURE, plots.PlotSettings.from_cfg(base))], console)
+    if figures:
+        images = plots.markdown_images(run_dir, [("mean steps of each variant against the full model", figures[0])])
+        runio.atomic_write_text(run_dir / "ablation.md", images + "\n" + text)
     Console().print(_rich_table(table))
-    console.print(f"wrote {run_dir / 'ablation.md'}, {run_dir / 'ablation.json'}")
+    console.print(f"wrote {run_dir / 'ablation.md'}, {run_dir / 'ablation.json'}" + "".join(f", {p}" for p in figures))
     return run_dir
 
 

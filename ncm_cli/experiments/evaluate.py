@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import multiprocessing
 import re
 import shlex
@@ -28,6 +29,8 @@ EPISODE_COLUMNS = [
     "steps_to_90", "steps_to_95", "overlap_ratio", "explored_m2", "plans", "scene_spec", "host",
 ]
 BIN_ORDER = ["small", "middle", "large", "mp3d-small", "mp3d-middle", "mp3d-large"]
+CURVES_DIR = "curves"  # <run dir>/curves/<scene>_<planner>_s<seed>.npy: coverage (0-1) after each step
+CURVE_KEY = "coverage_curve"  # the per-step curve travels from a worker beside its row, not in episodes.csv
 
 
 def job_key(row: dict) -> tuple[str, str, int]:
@@ -47,7 +50,38 @@ def _episode_job(cfg_container: dict, scene_spec: str, seed: int, run_dir: str |
     row = result.row()
     row["scene_spec"] = scene_spec
     row["host"] = host_label()  # the worker's: a resumed run may span machines
+    row[CURVE_KEY] = np.asarray(result.coverage_curve, dtype=np.float32)
     return row
+
+
+def curve_path(run_dir: Path, scene_spec: str, planner: str, seed: int) -> Path:
+    """The file of one job's coverage curve. A scene given as a file is named by its stem plus a
+    hash of the whole spec: two maps called ``office.yaml`` in different folders must not share one."""
+    spec = str(scene_spec)
+    if "/" in spec or Path(spec).suffix:
+        stem = f"{Path(spec).stem}-{hashlib.sha1(spec.encode('utf-8')).hexdigest()[:8]}"
+    else:
+        stem = spec
+    safe = re.sub(r"[^A-Za-z0-9._-]+", "-", stem).strip("-") or "scene"
+    return Path(run_dir) / CURVES_DIR / f"{safe}_{planner}_s{int(seed)}.npy"
+
+
+def save_curve(run_dir: Path, row: dict, curve: np.ndarray) -> None:
+    scene_spec, planner, seed = job_key(row)
+    path = curve_path(run_dir, scene_spec, planner, seed)
+    runio.atomic_write(path, lambda handle: np.save(handle, np.asarray(curve, dtype=np.float32)), binary=True)
+
+
+def load_curves(run_dir: Path, rows: list[dict]) -> dict:
+    """job key -> coverage curve, for the rows whose curve file exists (a run begun before
+    curves were stored has none for its early episodes)."""
+    out = {}
+    for row in rows:
+        key = job_key(row)
+        path = curve_path(run_dir, *key)
+        if path.is_file():
+            out[key] = np.load(path, allow_pickle=False)
+    return out
 
 
 LABEL_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9.+-]*")
@@ -117,6 +151,9 @@ def run_eval(configs: list[DictConfig], overrides: list[str], run_dir: Path | No
     )
 
     def record(row: dict) -> None:
+        # The curve first: every row in episodes.csv then has its curve (but for rows of runs
+        # begun before curves were stored), and resume keeps both.
+        save_curve(run_dir, row, row.pop(CURVE_KEY))
         rows.append(row)
         runio.write_csv(episodes_csv, rows, EPISODE_COLUMNS)
 
@@ -158,9 +195,27 @@ def run_eval(configs: list[DictConfig], overrides: list[str], run_dir: Path | No
     summary = summarise(rows)
     runio.write_json(run_dir / "summary.json", summary)
     runio.atomic_write_text(run_dir / "summary.md", summary_markdown(summary))
+    figures = write_figures(run_dir, rows, base, console)
+    if figures:
+        runio.atomic_write_text(run_dir / "summary.md", summary_markdown(summary, run_dir, figures, rows))
     Console(width=max(Console().width, 110)).print(summary_table(summary, f"ncm {command}: mean over episodes"))
-    console.print(f"wrote {episodes_csv}, {run_dir / 'summary.md'}, {run_dir / 'summary.json'}")
+    drawn = "".join(f", {path}" for _, path in figures)
+    console.print(f"wrote {episodes_csv}, {run_dir / 'summary.md'}, {run_dir / 'summary.json'}{drawn}")
     return run_dir
+
+
+def write_figures(run_dir: Path, rows: list[dict], cfg: DictConfig, console=None) -> list[tuple[str, Path]]:
+    """The eval figures of ``run_dir`` (after its tables: a figure that fails costs only itself)."""
+    from ncm_cli.experiments import plots
+
+    figures: list[tuple[str, Path]] = []
+
+    def draw():
+        figures.extend(plots.eval_figures(rows, load_curves(run_dir, rows), run_dir, plots.PlotSettings.from_cfg(cfg)))
+        return [path for _, path in figures]
+
+    plots.draw_safely("eval figures", draw, console)
+    return figures
 
 
 def _progress(console: Console) -> Progress:
@@ -227,8 +282,19 @@ def _natural(text: str) -> list:
     return [int(part) if part.isdigit() else part for part in re.split(r"(\d+)", text)]
 
 
-def summary_markdown(summary: dict) -> str:
-    lines = [
+def summary_markdown(summary: dict, run_dir: Path | None = None, figures: list | None = None,
+                     rows: list[dict] | None = None) -> str:
+    """The tables; with ``figures`` ((alt text, path) under ``run_dir``) the figures above them."""
+    lines = []
+    if figures:
+        from ncm_cli.experiments.plots import markdown_images
+
+        lines += [markdown_images(run_dir, figures).rstrip("\n"), ""]
+        without = sum(1 for r in rows or [] if not curve_path(run_dir, *job_key(r)).is_file())
+        if without:
+            lines += [f"The coverage figure leaves out {without} episode(s) run before coverage curves "
+                      f"were stored ({CURVES_DIR}/); the tables include them.", ""]
+    lines += [
         "| size bin | planner | episodes | complete | coverage % | steps | change vs best other | plan ms |",
         "|---|---|---:|---:|---:|---:|---:|---:|",
     ]

@@ -13,7 +13,7 @@ from pathlib import Path
 
 from omegaconf import DictConfig
 
-from ncm_cli.experiments import runio
+from ncm_cli.experiments import plots, runio
 from ncm_cli.experiments.evaluate import check_sweep, compare_within, group_means, run_eval
 
 
@@ -60,8 +60,15 @@ def run_generalize(configs_by_robots: dict[int, list[DictConfig]], overrides: li
     runio.write_json(run_dir / "generalize.json", {"rows": table})
     text = generalize_markdown(table)
     runio.atomic_write_text(run_dir / "generalize.md", text)
+    console = Console(stderr=True)
+    cfg = next(iter(configs_by_robots.values()))[0]
+    figures = plots.draw_safely("generalize figure", lambda: [plots.generalize_figure(
+        rows, run_dir / plots.GENERALIZE_FIGURE, plots.PlotSettings.from_cfg(cfg))], console)
+    if figures:
+        images = plots.markdown_images(run_dir, [("mean steps against team size per planner", figures[0])])
+        runio.atomic_write_text(run_dir / "generalize.md", images + "\n" + text)
     Console().print(_rich_table(table))
-    Console(stderr=True).print(f"wrote {run_dir / 'generalize.md'}, {run_dir / 'generalize.json'}")
+    console.print(f"wrote {run_dir / 'generalize.md'}, {run_dir / 'generalize.json'}" + "".join(f", {p}" for p in figures))
     return run_dir
 
 

@@ -1,8 +1,9 @@
 """``ncm train``: rollouts in parallel workers -> PPO update -> metrics.csv / checkpoint, repeated.
 
 Run directory (``out=`` or runs/train/<time>/): ``config.yaml`` (the composed config),
-``metrics.csv`` (one row per update), ``checkpoint.pt`` (everything to resume) and ``model.pt``
-(the actor, for ``planner.checkpoint=``). ``resume=<run dir>`` reloads the checkpoint and the
+``metrics.csv`` (one row per update), ``checkpoint.pt`` (everything to resume), ``model.pt``
+(the actor, for ``planner.checkpoint=``) and ``training_curve.png`` (metrics.csv up to the last
+checkpoint). ``resume=<run dir>`` reloads the checkpoint and the
 config stored in it (plus any ``key=value`` overrides given again, e.g. ``train.updates=2000``),
 drops metric rows newer than the checkpoint, and continues the update counter.
 """
@@ -24,7 +25,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from ncm_cli.config import compose, to_yaml
 from ncm_cli.episode import check_episode_config
 from ncm_cli.errors import NcmError, RunAborted
-from ncm_cli.experiments import runio
+from ncm_cli.experiments import plots, runio
 from ncm_cli.experiments.host import host_label, package_versions, utc_stamp
 from ncm_cli.ncm.io import CHECKPOINT_FILE, actor_from_payload, model_payload, read_payload, resolve_model_path
 from ncm_cli.ncm.model import Arch
@@ -189,6 +190,7 @@ class Trainer:
                         save_checkpoint(self.run_dir, self.actor, self.critic, self.optimizer, self.rng,
                                         self.counters, self.cfg)
                         saved = update
+                        plots.training_curve(self.run_dir, self.rows, self.cfg, progress.console)
                     progress.console.print(_line(row))
         except KeyboardInterrupt:
             interrupted = True
