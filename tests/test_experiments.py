@@ -138,3 +138,16 @@ def test_sigterm_stops_parallel_workers_promptly(tmp_path):
     assert proc.returncode == 130, stderr
     assert time.time() - sent < 10  # the 16 episodes would take far longer
     assert "resume with" in stderr and "Traceback" not in stderr
+
+
+def test_result_files_get_the_mode_of_any_new_file(tmp_path):
+    import os
+    import stat
+
+    from ncm_cli.experiments import runio
+
+    path = tmp_path / "summary.md"
+    runio.atomic_write_text(path, "x")
+    plain = tmp_path / "plain.md"
+    plain.write_text("x")
+    assert stat.S_IMODE(os.stat(path).st_mode) == stat.S_IMODE(os.stat(plain).st_mode)
