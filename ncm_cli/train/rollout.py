@@ -25,6 +25,7 @@ import numpy as np
 import torch
 from omegaconf import OmegaConf
 
+from ncm_cli.episode import cycle_rewards
 from ncm_cli.ncm.graph import GraphInput
 from ncm_cli.ncm.model import Actor, Arch
 from ncm_cli.train.critic import critic_obs
@@ -91,14 +92,6 @@ class RolloutObserver:
     def on_end(self, result, occ, frontiers) -> None:
         self._snapshot(occ, self.poses, int(result.steps))
         self.final = critic_obs(occ, self.truth, self._cells(self.poses), self.size)
-
-
-def cycle_rewards(steps: list[int], coverage: list[float], final_step: int, final_coverage: float,
-                  area_m2: float, reward_step: float, reward_area: float) -> np.ndarray:
-    """Reward of each planning cycle (from one decision to the next, the last one to the end)."""
-    s = np.array([*steps, final_step], dtype=np.float64)
-    c = np.array([*coverage, final_coverage], dtype=np.float64)
-    return reward_step * np.diff(s) + reward_area * np.diff(c) * area_m2
 
 
 # One actor per worker process, rebuilt only when the architecture changes.
