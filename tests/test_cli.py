@@ -77,6 +77,8 @@ def test_planner_comma_list_composes_one_config_per_planner():
         (("eval", "episode.frontier_reachability=maybe"), "episode.frontier_reachability='maybe' is not valid"),
         (("eval", "planner=ncm", "planner.hold_goal_order=maybe"), "planner.hold_goal_order takes true or false, got 'maybe'"),
         (("eval", "log.mcap=flase"), "log.mcap takes true or false"),
+        (("eval", "episode.max_steps_base=-5"), "episode.max_steps_base must be a number >= 0, got -5"),
+        (("eval", "episode.max_steps_base=0", "episode.max_steps_per_m2=0"), "step cap"),
         (("eval", "resume=/nonexistent/run"), "is not an ncm eval run"),
         (("bench", "plan", "planner.bench.repeats=abc"), "a config value is not a number"),
         (("bench", "learn", "train.bench.frontiers=1.5x"), "'1.5x'"),
@@ -109,6 +111,14 @@ def test_bad_input_is_one_line_and_exit_2(args, needle):
 )
 def test_experiment_commands_reject_bad_input_in_one_line(args, needle):
     assert_one_line_error(ncm(*args), needle)
+
+
+def test_a_team_too_large_for_the_scene_fails_before_any_episode_starts(tmp_path):
+    out = tmp_path / "run"
+    proc = ncm("eval", "robots=1000", "scene=procedural:small:0", "sim=grid", "--out", str(out))
+    assert_one_line_error(proc, "cannot place 1000 robots")
+    assert "episodes (0 already done)" not in proc.stdout  # the sweep never started
+    assert not out.exists()
 
 
 def test_replay_of_a_missing_log_is_one_line(tmp_path):

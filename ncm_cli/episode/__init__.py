@@ -119,6 +119,24 @@ def frontier_reachability(cfg: DictConfig) -> str:
 def check_episode_config(cfg: DictConfig) -> None:
     """Fail before any episode starts on a value the loop would only trip over later."""
     frontier_reachability(cfg)
+    base, per_m2 = cfg.episode.max_steps_base, cfg.episode.max_steps_per_m2
+    for key, value in (("max_steps_base", base), ("max_steps_per_m2", per_m2)):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or value < 0:
+            raise NcmError(f"episode.{key} must be a number >= 0, got {value!r}")
+    if base + per_m2 <= 0:
+        raise NcmError("the step cap episode.max_steps_base + episode.max_steps_per_m2 x area must be > 0; both are 0")
+
+
+def episode_rngs(seed: int) -> tuple[np.random.Generator, np.random.Generator]:
+    """(start poses, planner) streams of an episode seed."""
+    start, planner = (np.random.default_rng(s) for s in np.random.SeedSequence(int(seed)).spawn(2))
+    return start, planner
+
+
+def check_starts(scene: Scene, cfg: DictConfig, seed: int) -> None:
+    """Place the team as episode ``seed`` will, so that a team too large for the scene fails
+    before a sweep starts (the placement is the episode's own: same streams, same call)."""
+    sample_start_poses(scene, int(cfg.robots), episode_rngs(seed)[0], cfg)
 
 
 class Episode:
@@ -142,7 +160,7 @@ class Episode:
         self.scene = load_scene(scene_spec, cfg)
         self.n = int(cfg.robots)
         self.robot = robot_spec(cfg)
-        start_rng, self.planner_rng = (np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(2))
+        start_rng, self.planner_rng = episode_rngs(seed)
         self.starts = sample_start_poses(self.scene, self.n, start_rng, cfg)
 
         self.geometry = map_geometry(self.scene, float(cfg.mapping.cell_m))

@@ -89,9 +89,9 @@ LABEL_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9.+-]*")
 
 def check_sweep(configs: list[DictConfig]) -> list[str]:
     """The scene specs of a sweep, after failing fast (before any worker starts or any file is
-    written) on a scene that cannot load, a planner that cannot be built (e.g. a missing model),
+    written) on a scene that cannot load or cannot hold the team, a planner that cannot be built (e.g. a missing model),
     and planner labels that clash or cannot name a log file."""
-    from ncm_cli.episode import check_episode_config
+    from ncm_cli.episode import check_episode_config, check_starts
     from ncm_cli.planners import make_planner
     from ncm_cli.scene import load_scene, resolve_scene_set
 
@@ -104,7 +104,7 @@ def check_sweep(configs: list[DictConfig]) -> list[str]:
         raise NcmError(f"two planners of one sweep share the label {labels!r}; give them distinct planner.label values")
     scene_specs = resolve_scene_set(str(base.scenes if base.scenes else base.scene))
     for spec in scene_specs:
-        load_scene(spec, base)
+        check_starts(load_scene(spec, base), base, int(base.seed))
     for cfg in configs:
         check_episode_config(cfg)
         make_planner(cfg.planner)
