@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from omegaconf import OmegaConf
 
 from ncm_cli.config import compose
 from ncm_cli.errors import NcmError
@@ -186,6 +187,11 @@ def test_planner_refuses_an_actor_built_for_other_graph_inputs(base_cfg):
     for key, value in (("history", False), ("dist_clip", 5.0)):
         with pytest.raises(NcmError, match=f"planner.{key}"):
             NeuralCoMappingPlanner(planner_cfg(base_cfg), actor=actor(base_cfg, **{key: value}))
+    # history_max_nodes null takes the actor's cap; a number must be it.
+    capped = actor(base_cfg, history_max_nodes=32)
+    assert NeuralCoMappingPlanner(planner_cfg(base_cfg), actor=capped).settings.history_max_nodes == 32
+    with pytest.raises(NcmError, match="planner.history_max_nodes=32, but the config has planner.history_max_nodes=0"):
+        NeuralCoMappingPlanner(planner_cfg(base_cfg, history_max_nodes=0), actor=capped)
 
 
 def test_a_model_may_be_run_with_a_wider_distance_clip_but_not_a_narrower_one(base_cfg):
@@ -396,7 +402,7 @@ def test_graph_distances_and_history(base_cfg):
     nodes = [[5, 59], [20, 59], [35, 59], [35, 30]]
     robots = [[10, 10], [30, 10]]
     ctx = context(occ, nodes, robots, base_cfg)
-    settings = GraphSettings.from_cfg(base_cfg.planner)
+    settings = GraphSettings.from_cfg(planner_cfg(base_cfg, history_max_nodes=0))
     history = History(settings.history_cell_m)
     history.add_robots(np.array([[10, 10], [10, 11], [30, 40]]), RES)  # (10, 11) shares a 40 cm cell
     history.add_goals(np.array([[35, 30], [-1, -1]]), RES)
@@ -413,6 +419,93 @@ def test_graph_distances_and_history(base_cfg):
     pooled = frontier_goal_metres(ctx.geodesic, np.array(nodes), cells, max_fields=2)
     assert pooled.shape == exact.shape == (4, 4)
     assert np.all(pooled >= exact - 0.25) and np.all(pooled <= exact + 0.5)
+
+
+# --------------------------------------------------------------------------- the bounded history
+
+
+def long_history(rng, cycles, side_cells, kinds=("w", "g")) -> History:
+    history = History(0.4)
+    for _ in range(cycles):
+        if "w" in kinds:
+            history.add_robots(rng.integers(0, side_cells, (3, 2)), RES)
+        if "g" in kinds:
+            history.add_goals(rng.integers(0, side_cells, (3, 2)), RES)
+    return history
+
+
+def test_history_cap_bounds_a_long_history_and_keeps_every_region():
+    """Past the cap the graph gets the history de-duplicated on coarser cells: never more than
+    the cap, most of it used, and every stored node near a kept one (a recency window of the
+    same size forgets most of the map)."""
+    from scipy.spatial import cKDTree
+
+    rng = np.random.default_rng(5)
+    cap = 64
+    history = History(0.4)
+    robots = np.full((3, 2), 450)
+    for cycle in range(1500):  # 3 robots on random walks, 1.6 m per cycle, in a 90 m x 90 m map
+        robots = np.clip(robots + rng.integers(-16, 17, (3, 2)), 0, 899)
+        history.add_robots(robots, RES)
+        if cycle % 100 == 0 or cycle == 1499:
+            assert len(history.cells("w", cap)) <= cap
+    stored, kept = history.cells("w"), history.cells("w", cap)
+    assert len(stored) > 20 * cap and 0.7 * cap <= len(kept) <= cap
+    assert {tuple(c) for c in kept.tolist()} <= {tuple(c) for c in stored.tolist()}
+    gap = cKDTree(kept * RES).query(stored * RES)[0]
+    recent = cKDTree(stored[-cap:] * RES).query(stored * RES)[0]
+    assert gap.max() < 20.0 and gap.mean() < 6.0
+    assert recent.max() > 2 * gap.max() and recent.mean() > 2 * gap.mean()
+    # Incremental reads (the level search resumes where the last one stopped) = one fresh read.
+    fresh = History(0.4)
+    fresh.add_robots(stored, RES)
+    np.testing.assert_array_equal(fresh.cells("w", cap), kept)
+    np.testing.assert_array_equal(history.copy().cells("w", cap), kept)
+    # At or under the cap, or with no cap: every stored node, in order.
+    np.testing.assert_array_equal(history.cells("w", 0), stored)
+    np.testing.assert_array_equal(history.cells("w", len(stored)), stored)
+
+
+def test_the_graph_holds_at_most_the_cap_of_each_history_set(base_cfg):
+    occ = box_snapshot()
+    nodes = [[5, 59], [20, 59], [35, 59], [35, 30]]
+    ctx = context(occ, nodes, [[10, 10], [30, 10]], base_cfg)
+    history = long_history(np.random.default_rng(6), 200, 40)  # the box is 4 m x 6 m
+    assert len(history.cells("w")) > 40 and len(history.cells("g")) > 40
+    for cap, expect_all in ((16, False), (0, True)):
+        settings = GraphSettings.from_cfg(planner_cfg(base_cfg, history_max_nodes=cap))
+        g, _ = build_graph(ctx, history, settings)
+        if expect_all:
+            assert g.sizes()[2:] == (len(history.cells("w")), len(history.cells("g")))
+        else:
+            assert 0 < g.sizes()[2] <= cap and 0 < g.sizes()[3] <= cap
+            assert g.d_rw.shape == (2, g.sizes()[2]) and g.d_fg.shape == (4, g.sizes()[3])
+    # A planner on a new model (ncm train's) plans on the bounded graph.
+    planner = NeuralCoMappingPlanner(planner_cfg(base_cfg), actor=actor(base_cfg))
+    cap = base_cfg.planner.new_model_history_max_nodes
+    assert planner.actor.arch.history_max_nodes == planner.settings.history_max_nodes == cap > 0
+    planner.reset(2)
+    planner.history = history.copy()
+    planner.plan(ctx)
+    assert len(planner.history.cells("w", cap)) <= cap
+
+
+def test_narrow_history_fields_give_the_same_graph(base_cfg):
+    """The frontier <-> history-goal fields march only to the distance clip: the graph is the
+    one the whole fields give."""
+    from ncm_cli.ncm import graph as graph_module
+
+    occ = box_snapshot()
+    nodes = [[5, 59], [20, 59], [35, 59], [35, 30], [3, 40]]
+    settings = GraphSettings.from_cfg(planner_cfg(base_cfg, history_max_nodes=0, dist_clip=0.3))  # 1.5 m
+    history = long_history(np.random.default_rng(7), 30, 60, kinds=("g",))
+    ctx = context(occ, nodes, [[10, 10], [30, 10]], base_cfg)
+    narrow, _ = build_graph(ctx, history, settings)
+    whole = graph_module.frontier_goal_metres(
+        graph_module.coarser_oracle(context(occ, nodes, [[10, 10], [30, 10]], base_cfg), settings.history_downsample),
+        np.asarray(nodes), history.cells("g"), settings.history_fields_max)
+    assert (whole > 1.5).any() and (whole < 1.5).any()  # the clip cuts through the distances
+    np.testing.assert_array_equal(narrow.d_fg, graph_module.normalise_distance(whole, settings))
 
 
 def test_planner_plans_and_keeps_history(base_cfg):
@@ -532,16 +625,46 @@ def test_network_speed_smoke(base_cfg):
     assert (time.process_time() - t) / 5 < 0.1
 
 
-def test_bench_plan_reports_the_three_figures():
+SMALL_BENCH = ["planner.bench.scene=procedural:small:0", "planner.bench.frontiers=20",
+               "planner.bench.history_cycles=3", "planner.bench.repeats=1", "planner.bench.explore_radius_m=1.0"]
+
+
+def test_bench_plan_json_reports_both_cases():
+    """`ncm bench plan --json`: the three figures on the 300-frontier snapshot and on the large
+    map, here shrunk to a procedural scene (the slow test below runs the real one)."""
+    import json
+    import subprocess
+    import sys
+
+    large = ["planner.bench.large_map.scene=procedural:middle:0", "planner.bench.large_map.frontiers=12",
+             "planner.bench.large_map.explored_frac=0.5", "planner.bench.large_map.history_cycles=60",
+             "planner.bench.large_map.repeats=1"]
+    proc = subprocess.run([sys.executable, "-m", "ncm_cli.cli", "bench", "plan", "--json", *SMALL_BENCH, *large,
+                           "planner.history_max_nodes=16"], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    for case in (out, out["large_map"]):
+        assert set(case["plan_ms"]) == set(case["plan_cpu_ms"]) == {"ncm_network", "ncm_total", "coscan"}
+        assert all(v > 0 for v in case["plan_ms"].values())
+        assert case["snapshot"]["robots"] == 3 and case["snapshot"]["history_max_nodes"] == 16
+    assert out["snapshot"]["frontier_nodes"] == 20
+    snap = out["large_map"]["snapshot"]
+    assert snap["frontier_nodes"] == 12 and snap["history_goals"] > 16
+    assert 0 < snap["graph_history_robots"] <= 16 and 0 < snap["graph_history_goals"] <= 16
+
+
+@pytest.mark.slow
+def test_bench_plan_large_map_is_office_g_and_the_cap_bounds_its_cost():
+    """The real large case (office_g, thousands of history nodes): the bundled model on its
+    unbounded graph against the same weights capped at 64."""
     from ncm_cli.ncm.bench import bench_plan
 
-    cfg = compose(["planner=ncm", "planner.bench.scene=procedural:small:0", "planner.bench.frontiers=20",
-                   "planner.bench.history_cycles=3", "planner.bench.repeats=1",
-                   "planner.bench.explore_radius_m=1.0"])
-    out = bench_plan(cfg)
-    assert set(out["plan_ms"]) == set(out["plan_cpu_ms"]) == {"ncm_network", "ncm_total", "coscan"}
-    assert all(v > 0 for v in out["plan_ms"].values())
-    assert out["snapshot"]["frontier_nodes"] == 20 and out["snapshot"]["robots"] == 3
+    cheap = ["planner.bench.large_map.repeats=1", *SMALL_BENCH]
+    full = bench_plan(compose(["planner=ncm", *cheap]))["large_map"]
+    capped = bench_plan(compose(["planner=ncm", "planner.history_max_nodes=64", *cheap]))["large_map"]
+    assert full["snapshot"]["scene"].endswith("office_g.yaml") and full["snapshot"]["explored_m2"] > 2000
+    assert full["snapshot"]["graph_history_goals"] > 2000 and capped["snapshot"]["graph_history_goals"] <= 64
+    assert capped["plan_cpu_ms"]["ncm_network"] < full["plan_cpu_ms"]["ncm_network"] / 5
 
 
 def test_bench_learn_times_the_actor_update_and_leaves_no_gradients():
@@ -581,6 +704,54 @@ def test_bundled_model_is_the_default_and_fits_the_default_config(base_cfg):
     doc = (models / "ncm_default.md").read_text()
     for line in yaml.safe_load((models / "ncm_default.commands.yaml").read_text()):
         assert line["command"] in doc  # the doc names every command of the run
+
+
+def test_bundled_model_runs_unbounded_and_decides_as_before(base_cfg):
+    """The bundled model file predates planner.history_max_nodes: it loads with the unbounded
+    history it was trained on, and on a snapshot with more history than a new model's cap it
+    takes the decision the code before the cap took (figures from git commit 95d0a00)."""
+    from ncm_cli.ncm.bench import bench_snapshot, snapshot_context
+
+    assert "history_max_nodes" not in ncm_io.read_payload(ncm_io.DEFAULT_MODEL)["arch"]
+    planner = make_planner(base_cfg.planner)
+    assert planner.actor.arch.history_max_nodes == planner.settings.history_max_nodes == 0
+    cfg = compose(["planner=ncm"])
+    occ, frontiers, robots, history = bench_snapshot(cfg, "procedural:middle:0", 3, 40, 100, 0, 2.0)
+    ctx = snapshot_context(occ, frontiers, robots, GeodesicSettings.from_cfg(cfg.geodesic), 0)
+    graph, d_rf = build_graph(ctx, history, planner.settings)
+    assert graph.sizes() == (3, 40, 148, 151)  # above the new models' cap of 64: nothing dropped
+    idx, log_prob, _ = planner.decide(graph, np.random.default_rng(0), d_rf)
+    assert idx.tolist() == [24, 19, 18] and log_prob == pytest.approx(-6.67755723, abs=1e-4)
+    planner.reset(3)
+    planner.history = history.copy()
+    assert planner.plan(ctx).goals.tolist() == [[34, 49], [31, 41], [31, 37]]
+    # The same file run with a cap is refused (a model runs on the graph it was trained on).
+    with pytest.raises(NcmError, match="trained with planner.history_max_nodes=0, but the config has planner.history_max_nodes=64"):
+        make_planner(planner_cfg(base_cfg, history_max_nodes=64))
+
+
+def test_new_model_files_record_their_cap(base_cfg, tmp_path):
+    model = actor(base_cfg)
+    path = tmp_path / "m.pt"
+    ncm_io.save_model(model, path)
+    assert ncm_io.read_payload(path)["arch"]["history_max_nodes"] == base_cfg.planner.new_model_history_max_nodes
+    loaded = make_planner(planner_cfg(base_cfg, checkpoint=str(path)))
+    assert loaded.settings.history_max_nodes == model.arch.history_max_nodes
+    with pytest.raises(NcmError, match="planner.history_max_nodes"):
+        make_planner(planner_cfg(base_cfg, checkpoint=str(path), history_max_nodes=0))
+    # A file saved before the key existed reads as unbounded.
+    old = ncm_io.model_payload(model)
+    del old["arch"]["history_max_nodes"]
+    torch.save(old, tmp_path / "old.pt")
+    assert make_planner(planner_cfg(base_cfg, checkpoint=str(tmp_path / "old.pt"))).settings.history_max_nodes == 0
+    # A config stored before the key (a training resume) means unbounded; a new model's default
+    # applies only while the key is null.
+    stored = OmegaConf.create(OmegaConf.to_container(base_cfg.planner))
+    del stored["history_max_nodes"]
+    assert actor_from_cfg(stored).arch.history_max_nodes == 0
+    assert actor_from_cfg(planner_cfg(base_cfg, new_model_history_max_nodes=8)).arch.history_max_nodes == 8
+    with pytest.raises(NcmError, match="planner.history_max_nodes must be >= 0"):
+        actor_from_cfg(planner_cfg(base_cfg, history_max_nodes=-1))
 
 
 def test_bundled_model_completes_an_episode():

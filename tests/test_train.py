@@ -219,7 +219,7 @@ def test_init_from_a_training_checkpoint_starts_actor_and_critic(cfg, tmp_path):
 
 def test_tiny_training_run_then_resume(tmp_path):
     run = tmp_path / "run"
-    cfg = compose(train_overrides(TINY + ["train.updates=1", f"out={run}"]))
+    cfg = compose(train_overrides(TINY + ["train.updates=1", "train.device=cpu", f"out={run}"]))
     assert train_cli(cfg) == run
     rows = runio.read_csv(run / "metrics.csv")
     assert [r["update"] for r in rows] == ["1"]
@@ -242,6 +242,9 @@ def test_tiny_training_run_then_resume(tmp_path):
     assert int(rows[1]["env_steps"]) > int(rows[0]["env_steps"])
     second = read_checkpoint(run)
     assert second["counters"]["update"] == 2
+    assert all(v.device.type == "cpu" for v in second["actor"].values())
+    # The run's model learnt on the bounded graph of a new model.
+    assert second["arch"]["history_max_nodes"] == cfg.planner.new_model_history_max_nodes > 0
     changed = any(not torch.equal(first["actor"][k], second["actor"][k]) for k in first["actor"])
     assert changed
     import yaml
@@ -249,6 +252,78 @@ def test_tiny_training_run_then_resume(tmp_path):
     history = yaml.safe_load((run / "commands.yaml").read_text())
     assert [h["first_update"] for h in history] == [1, 2]  # every invocation, in order
     assert all(h["host"] and "torch" in h["packages"] for h in history)
+
+
+def test_train_device_auto_cpu_cuda(monkeypatch):
+    from ncm_cli.train.ppo import learner_device
+
+    assert learner_device("cpu") == "cpu"
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
+    assert learner_device("auto") == "cpu"
+    with pytest.raises(NcmError, match="train.device=cuda, but torch sees no CUDA GPU"):
+        learner_device("cuda")
+    with pytest.raises(NcmError, match="train.device='gpu' is not valid"):
+        learner_device("gpu")
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: True)
+    assert learner_device("auto") == learner_device("cuda") == "cuda"
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="needs a machine without a CUDA GPU")
+def test_training_on_cuda_without_a_gpu_is_one_line_before_any_rollout(tmp_path):
+    import subprocess
+    import sys
+
+    run = tmp_path / "run"
+    proc = subprocess.run([sys.executable, "-m", "ncm_cli.cli", "train", *TINY, "train.device=cuda", f"out={run}"],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    lines = [line for line in proc.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and "train.device=cuda" in lines[0] and "Traceback" not in proc.stderr, proc.stderr
+    assert not run.exists()
+
+
+def test_the_learner_moves_to_its_device_and_back(cfg, monkeypatch):
+    """ppo_update runs on train.device and hands actor, critic and optimiser back on the CPU, also
+    when the update fails; on the CPU nothing moves and the optimiser keeps its parameters."""
+    from ncm_cli.train import ppo
+
+    actor, data = synthetic_batch(cfg, n=4)
+    critic = Critic.from_cfg(cfg.train)
+    optimizer = torch.optim.Adam(list(actor.parameters()) + list(critic.parameters()), lr=1e-3, foreach=True)
+    settings = replace(PPOSettings.from_cfg(cfg.train), device="cpu")
+    held = [id(p) for p in optimizer.param_groups[0]["params"]]
+    ppo_update(actor, critic, optimizer, data, settings, np.random.default_rng(0))
+    assert optimizer.state and [id(p) for p in list(actor.parameters()) + list(critic.parameters())] == held
+    state = [v for s in optimizer.state.values() for v in s.values()] + list(actor.parameters())
+    assert all(v.device.type == "cpu" for v in state)
+    moves = []
+    monkeypatch.setattr(ppo, "move_learner", lambda a, c, o, device: moves.append(device))
+    ppo_update(actor, critic, optimizer, data, replace(settings, device="cuda"), np.random.default_rng(0))
+    assert moves == ["cuda", "cpu"]
+    monkeypatch.setattr(ppo, "_epochs", lambda *args: 1 / 0)
+    with pytest.raises(ZeroDivisionError):
+        ppo_update(actor, critic, optimizer, data, replace(settings, device="cuda"), np.random.default_rng(0))
+    assert moves[-2:] == ["cuda", "cpu"]
+
+
+def test_a_run_started_from_an_unbounded_model_resumes_unbounded(cfg, tmp_path):
+    """planner.history_max_nodes null takes train.init's value; the checkpoint's config records
+    that number, so that a resume rebuilds the same actor (not a new model's cap)."""
+    from ncm_cli.ncm.io import save_model
+    from ncm_cli.train.checkpoint import checkpoint_config
+
+    pcfg = cfg.planner.copy()
+    pcfg.history_max_nodes = 0
+    (tmp_path / "old").mkdir()
+    save_model(actor_from_cfg(pcfg), tmp_path / "old" / "model.pt")
+    trainer = Trainer(compose(train_overrides(TINY + [f"train.init={tmp_path / 'old' / 'model.pt'}"])), tmp_path / "run")
+    assert trainer.cfg.planner.history_max_nodes is None and trainer.actor.arch.history_max_nodes == 0
+    save_checkpoint(tmp_path / "run", trainer.actor, trainer.critic, trainer.optimizer, trainer.rng, trainer.counters, trainer.cfg)
+    payload = read_checkpoint(tmp_path / "run")
+    stored = checkpoint_config(payload, tmp_path / "run" / "checkpoint.pt")
+    assert stored.planner.history_max_nodes == 0 and trainer.cfg.planner.history_max_nodes is None
+    resumed = Trainer(stored, tmp_path / "run", payload)
+    assert resumed.actor.arch == trainer.actor.arch
 
 
 @pytest.mark.slow
@@ -280,14 +355,14 @@ def test_the_weights_reach_the_workers_without_shared_memory_handles(tmp_path):
     from multiprocessing.reduction import ForkingPickler
 
     from ncm_cli.ncm.io import model_payload
-    from ncm_cli.train.rollout import _actor_for, _weights_as_bytes
+    from ncm_cli.train.rollout import actor_for, weights_as_bytes
 
     actor = Trainer(compose(train_overrides(TINY)), tmp_path).actor
-    wire = bytes(ForkingPickler.dumps(_weights_as_bytes(model_payload(actor))))
+    wire = bytes(ForkingPickler.dumps(weights_as_bytes(model_payload(actor))))
     # torch's reducers (any sharing strategy: descriptors on Linux, named files on macOS)
     assert b"torch.multiprocessing" not in wire
     assert b"torch.multiprocessing" in bytes(ForkingPickler.dumps(model_payload(actor)))  # what it guards against
-    received = _actor_for(ForkingPickler.loads(wire))
+    received = actor_for(ForkingPickler.loads(wire))
     for name, tensor in actor.state_dict().items():
         assert torch.equal(received.state_dict()[name], tensor), name
 

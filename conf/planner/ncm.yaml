@@ -37,6 +37,16 @@ history_downsample: 3     # map cells per side of the grid for frontier <-> hist
 history_fields_max: 8     # at most this many frontier <-> history-goal fields per plan (0: no cap):
                           # more sources are pooled, each member's distance = its representative's
                           # + the straight line between them
+history_max_nodes: null   # at most this many history robots, and as many history goals, in the graph.
+                          # Past it the history is de-duplicated again on coarser cells (history_cell_m
+                          # x 1.19^k, the finest that fit), so every place the team has been keeps a
+                          # node nearby. 0: no cap (the paper; the office_g episode had 1,500 + 2,000
+                          # history nodes by step 6,000, and the network's cost grows with their square).
+                          # null: the loaded model's value (files saved before this key: 0, so the
+                          # bundled model runs unbounded, as trained); a number must be the model's
+new_model_history_max_nodes: 64  # history_max_nodes of a model built here (ncm train) while that is null.
+                          # 64: on office_g every stored node stays within 2-3 m (mean) of a kept one,
+                          # and `ncm bench learn` costs about a quarter of what the unbounded graph does
 
 # Architecture (paper appendix A; stored in a checkpoint and checked when loading it).
 type_encoding: onehot     # onehot: (x, y) + 4-way one-hot node type (f_init 6-32-...);
@@ -61,3 +71,11 @@ bench:
   history_cycles: 20      # past planning cycles (3 history robots + 3 goals each, before dedup)
   explore_radius_m: 3.0   # the map is explored in discs of this radius around random free points
   repeats: 10
+  large_map:              # `large_map` in the output: office_g's size, late in an episode
+    scene: ../shared/scenes/ipa/office_g.yaml  # 2,862 m2 open; relative to the working directory,
+                          # like the eval scenes (null: leave the case out)
+    explored_frac: 0.8    # the explored area grows out from the robots' start to this share of the open area
+    frontiers: 150        # at most this many frontier nodes (the real episode: 70-180 mid-episode)
+    history_cycles: 1200  # about 3,600 history robots + 3,600 goals before the cap (the real seed-0
+                          # episode had 1,300 + 1,800 a third of the way through)
+    repeats: 5

@@ -11,6 +11,20 @@ init: null                    # start from a model file (the actor) or a run's c
                               # critic; the optimiser starts fresh). null: random weights
 learner_threads: null         # torch threads for the PPO update; null: half the CPU count (at least 1).
                               # Threads stall badly on cores shared with other work: lower it then
+device: auto                  # auto | cpu | cuda: where the PPO update (actor + critic) runs; auto: cuda
+                              # when torch sees a GPU. Rollouts stay on the CPU workers either way
+
+# Warm start (ncm_cli/train/imitation.py): DAgger from a teacher planner before the first PPO update.
+warmstart: null               # the teacher: a planner of conf/planner (coscan, greedy, voronoi, mtsp, custom);
+                              # null: PPO from the start
+warmstart_planner: {}         # planner.* overrides for the teacher: +train.warmstart_planner.tour=tsp
+warmstart_iterations: 10      # DAgger iterations (each: collect, then fit; a checkpoint after each)
+warmstart_episodes: 12        # episodes per iteration, in pairs on one scene and seed: teacher-driven and
+                              # student-driven (the student's own states, labelled by the teacher)
+warmstart_epochs: 4           # passes over the buffer per iteration
+warmstart_buffer: 5           # iterations of decisions kept for fitting (DAgger's aggregate, bounded)
+warmstart_minibatch: 64       # decisions per gradient step
+warmstart_lr: 1.0e-3          # actor learning rate while imitating (the critic keeps lr_critic)
 
 # Reward per planning cycle: reward_step x steps in the cycle + reward_area x new open m2
 # (ground-truth-masked coverage increase x ground-truth open area).

@@ -26,11 +26,13 @@ def disk(radius_cells: int) -> np.ndarray:
     return (yy**2 + xx**2) <= r * r + 1e-9
 
 
-def fmm_distance(traversable: np.ndarray, sources: np.ndarray, dx: float = 1.0) -> np.ndarray:
+def fmm_distance(traversable: np.ndarray, sources: np.ndarray, dx: float = 1.0, max_m: float | None = None) -> np.ndarray:
     """Distance from the ``sources`` mask through ``traversable`` cells; ``inf`` where unreachable.
 
     Sources are always treated as traversable: a robot may stand inside the inflated margin
-    of an obstacle and still needs a field.
+    of an obstacle and still needs a field. ``max_m``: march only out to about that distance
+    (scikit-fmm's narrow band); every value below it is the same as without, the rest may be
+    ``inf``. For users that clip distances there anyway, at a fraction of the cost.
     """
     if not sources.any():
         return np.full(traversable.shape, np.inf)
@@ -39,7 +41,8 @@ def fmm_distance(traversable: np.ndarray, sources: np.ndarray, dx: float = 1.0) 
     phi[sources] = 0.0
     masked = np.ma.MaskedArray(phi, mask=~free)
     try:
-        dist = skfmm.distance(masked, dx=dx)
+        # One cell of slack: the band's edge is where the march stops, not a value it guarantees.
+        dist = skfmm.distance(masked, dx=dx) if max_m is None else skfmm.distance(masked, dx=dx, narrow=max_m + dx)
     except ValueError:  # no zero contour reachable inside the mask
         return np.full(traversable.shape, np.inf)
     out = np.asarray(np.ma.filled(dist, np.inf), dtype=np.float64)
@@ -143,18 +146,20 @@ class GeodesicOracle:
         h, w = self.traversable.shape
         return (coarse[:, 0] >= 0) & (coarse[:, 0] < h) & (coarse[:, 1] >= 0) & (coarse[:, 1] < w)
 
-    def field_from(self, cell) -> np.ndarray:
-        """The (coarse, cropped) distance field in metres from one map cell."""
+    def field_from(self, cell, max_m: float | None = None) -> np.ndarray:
+        """The (coarse, cropped) distance field in metres from one map cell (``max_m``: exact
+        below that distance only, see ``fmm_distance``)."""
         coarse = self._coarse(cell)
         if not self._inside(coarse)[0]:
             return np.full(self.traversable.shape, np.inf)
         key = (int(coarse[0, 0]), int(coarse[0, 1]))
-        field = self._fields.get(key)
+        cache_key = key if max_m is None else (*key, float(max_m))
+        field = self._fields.get(cache_key)
         if field is None:
             sources = np.zeros(self.traversable.shape, dtype=bool)
             sources[key] = True
-            field = fmm_distance(self.traversable, sources, dx=self._dx)
-            self._fields[key] = field
+            field = fmm_distance(self.traversable, sources, dx=self._dx, max_m=max_m)
+            self._fields[cache_key] = field
             self.fields_computed += 1
         return field
 
@@ -206,11 +211,11 @@ class GeodesicOracle:
         out[ok] = reached[coarse[ok, 0], coarse[ok, 1]]
         return out
 
-    def matrix(self, sources: np.ndarray, targets: np.ndarray) -> np.ndarray:
-        """(len(sources), len(targets)) geodesic metres."""
+    def matrix(self, sources: np.ndarray, targets: np.ndarray, max_m: float | None = None) -> np.ndarray:
+        """(len(sources), len(targets)) geodesic metres (``max_m``: see ``field_from``)."""
         sources = np.asarray(sources).reshape(-1, 2)
         targets = np.asarray(targets).reshape(-1, 2)
         out = np.empty((len(sources), len(targets)))
         for i, s in enumerate(sources):
-            out[i] = self.distances(s, targets)
+            out[i] = self.lookup(self.field_from(s, max_m), targets)
         return out

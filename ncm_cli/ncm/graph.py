@@ -7,11 +7,20 @@ model). Edge inputs are geodesic metres / ``dist_scale_m`` clipped at ``dist_cli
 three cross graphs robot-frontier, robot-history-robot and frontier-history-goal. A
 robot-frontier pair the robot cannot reach is masked (it never gets probability); unreachable
 history pairs keep the clip value, since they only inform.
+
+The history sets grow with every planning cycle (thousands of nodes late on a 2,900 m2 map), and
+the network's cost with them: attention within each set is quadratic in its size, and the
+frontier x history-goal edges are the largest cross graph. ``history_max_nodes`` bounds each set
+in the graph: past the cap the history is de-duplicated again on coarser cells
+(``History.cells``), so the graph still marks every region the team has been in, at a
+resolution that shrinks with the explored area, instead of forgetting the oldest places (a
+recency window) or some places at random.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from dataclasses import fields as dataclass_fields
 
 import numpy as np
 import torch
@@ -26,6 +35,17 @@ from ncm_cli.types import GridGeometry
 SETS = ("r", "f", "w", "g")  # robot, frontier, history robot, history goal: the model's type ids 0..3
 
 
+def history_cap(cfg: DictConfig) -> int | None:
+    """``planner.history_max_nodes``: None for null (the model's own value), 0 where a config
+    stored before the key existed (run configs of training resumes) lacks it: those ran unbounded."""
+    value = cfg.get("history_max_nodes", 0)
+    if value is None:
+        return None
+    if int(value) < 0:
+        raise NcmError(f"planner.history_max_nodes must be >= 0 (0: no cap) or null, got {value}")
+    return int(value)
+
+
 @dataclass(frozen=True)
 class GraphSettings:
     history: bool
@@ -34,6 +54,7 @@ class GraphSettings:
     dist_clip: float
     history_downsample: int
     history_fields_max: int
+    history_max_nodes: int | None  # None: not resolved yet (the planner takes its model's value)
 
     @staticmethod
     def from_cfg(cfg: DictConfig) -> "GraphSettings":
@@ -44,33 +65,47 @@ class GraphSettings:
             dist_clip=float(cfg.dist_clip),
             history_downsample=int(cfg.history_downsample),
             history_fields_max=int(cfg.history_fields_max),
+            history_max_nodes=history_cap(cfg),
         )
         if out.dist_scale_m <= 0 or out.dist_clip <= 0 or out.history_cell_m <= 0:
             raise NcmError("planner.dist_scale_m, planner.dist_clip and planner.history_cell_m must be > 0")
         return out
 
 
+COARSEN_STEP = 2.0**0.25  # cell side ratio between coarsening levels: a capped set keeps about 70-100 % of the cap
+
+
 class History:
     """Past robot cells and goals, one per ``history_cell_m`` cell (the first one seen), kept
-    for the whole episode."""
+    for the whole episode; ``cells(kind, max_nodes)`` bounds what a graph gets of them."""
 
     def __init__(self, cell_m: float):
         self.cell_m = float(cell_m)
         self.reset()
 
     def reset(self) -> None:
-        self._cells: dict[str, list[np.ndarray]] = {"w": [], "g": []}
+        self._cells = {"w": np.zeros((16, 2), dtype=np.int64), "g": np.zeros((16, 2), dtype=np.int64)}
+        self._count = {"w": 0, "g": 0}
         self._keys: dict[str, set[tuple[int, int]]] = {"w": set(), "g": set()}
+        self._cell_size = 1  # history cell side in map cells (set by the first add)
+        # Per set, the coarsening level the last bounded read needed: a set only grows, so the
+        # level it needs for a cap never goes down, and the search resumes there.
+        self._level: dict[tuple[str, int], int] = {}
 
     def _add(self, kind: str, cells: np.ndarray, resolution: float) -> None:
         k = max(1, int(round(self.cell_m / resolution)))
+        self._cell_size = k
         for cell in np.asarray(cells, dtype=np.int64).reshape(-1, 2):
             if cell[0] < 0:
                 continue
             key = (int(cell[0] // k), int(cell[1] // k))
             if key not in self._keys[kind]:
                 self._keys[kind].add(key)
-                self._cells[kind].append(cell.copy())
+                n = self._count[kind]
+                if n == len(self._cells[kind]):  # amortised growth: no per-plan restacking of a long list
+                    self._cells[kind] = np.concatenate([self._cells[kind], np.zeros_like(self._cells[kind])])
+                self._cells[kind][n] = cell
+                self._count[kind] = n + 1
 
     def add_robots(self, cells: np.ndarray, resolution: float) -> None:
         self._add("w", cells, resolution)
@@ -80,13 +115,33 @@ class History:
 
     def copy(self) -> "History":
         out = History(self.cell_m)
-        out._cells = {k: list(v) for k, v in self._cells.items()}
+        out._cells = {k: v.copy() for k, v in self._cells.items()}
+        out._count = dict(self._count)
         out._keys = {k: set(v) for k, v in self._keys.items()}
+        out._cell_size = self._cell_size
+        out._level = dict(self._level)
         return out
 
-    def cells(self, kind: str) -> np.ndarray:
-        items = self._cells[kind]
-        return np.stack(items).astype(np.int64) if items else np.zeros((0, 2), dtype=np.int64)
+    def cells(self, kind: str, max_nodes: int = 0) -> np.ndarray:
+        """The stored cells of one set in the order first seen; with ``max_nodes`` > 0 and more
+        cells than that, those cells de-duplicated again (first one seen per cell) on the finest
+        cells of side ``history_cell_m`` x ``COARSEN_STEP``^level that leave at most ``max_nodes``.
+
+        Every region with history keeps a node, and between two plans the graph changes only
+        where a new coarse cell was entered (or at a level change), not everywhere."""
+        stored = self._cells[kind][: self._count[kind]]
+        if max_nodes <= 0 or len(stored) <= max_nodes:
+            return stored.copy()
+        level = self._level.get((kind, max_nodes), 1)
+        while True:
+            side = self._cell_size * COARSEN_STEP**level
+            keys = np.floor(stored / side).astype(np.int64)  # map cells are >= 0: keys too
+            flat = keys[:, 0] * (int(keys[:, 1].max()) + 1) + keys[:, 1]
+            _, first = np.unique(flat, return_index=True)
+            if len(first) <= max_nodes:
+                self._level[(kind, max_nodes)] = level
+                return stored[np.sort(first)]
+            level += 1
 
 
 @dataclass
@@ -121,14 +176,16 @@ def normalise_distance(d: np.ndarray, settings: GraphSettings) -> np.ndarray:
 
 
 def frontier_goal_metres(
-    oracle: GeodesicOracle, frontier_cells: np.ndarray, goal_cells: np.ndarray, max_fields: int = 0
+    oracle: GeodesicOracle, frontier_cells: np.ndarray, goal_cells: np.ndarray, max_fields: int = 0,
+    max_m: float | None = None,
 ) -> np.ndarray:
     """(Nf, Ng) geodesic metres, marching from whichever set has fewer cells.
 
     With ``max_fields`` > 0 and more sources than that, the sources are pooled into at most
     ``max_fields`` groups (``pool_nodes``); a member's distance is its representative's plus the
     straight line between them (within about twice that line of the true distance when the two
-    see each other).
+    see each other). ``max_m``: distances from there on may come out ``inf`` (the fields march
+    only that far); those below are unchanged.
     """
     if len(goal_cells) == 0 or len(frontier_cells) == 0:
         return np.zeros((len(frontier_cells), len(goal_cells)))
@@ -138,10 +195,10 @@ def frontier_goal_metres(
         reps = pool_nodes(sources, np.ones(len(sources)), max_fields)
         gap = np.linalg.norm(sources[:, None, :].astype(np.float64) - sources[reps][None, :, :], axis=2)
         member_of = np.argmin(gap, axis=1)
-        d = oracle.matrix(sources[reps], targets)[member_of]
+        d = oracle.matrix(sources[reps], targets, max_m)[member_of]
         d = d + gap[np.arange(len(sources)), member_of][:, None] * oracle.geometry.resolution
     else:
-        d = oracle.matrix(sources, targets)
+        d = oracle.matrix(sources, targets, max_m)
     return d.T if from_goals else d
 
 
@@ -153,16 +210,22 @@ def build_graph(ctx: PlanningContext, history: History, settings: GraphSettings)
     oracle = ctx.geodesic
     fields = [oracle.field_from(c) for c in robots]  # cached per snapshot: the loop marched them already
     d_rf = np.stack([oracle.lookup(f, nodes) for f in fields]) if len(robots) else np.zeros((0, len(nodes)))
+    if settings.history_max_nodes is None:
+        raise ValueError("GraphSettings.history_max_nodes is unresolved: take the model's value first")
     if settings.history:
-        hist_w, hist_g = history.cells("w"), history.cells("g")
+        cap = settings.history_max_nodes
+        hist_w, hist_g = history.cells("w", cap), history.cells("g", cap)
     else:
         hist_w = hist_g = np.zeros((0, 2), dtype=np.int64)
     d_rw = np.stack([oracle.lookup(f, hist_w) for f in fields]) if len(robots) else np.zeros((0, len(hist_w)))
     d_rw = d_rw.reshape(len(robots), len(hist_w))
     d_fg = np.zeros((len(nodes), 0))
     if len(hist_g):
+        # Edge inputs stop at dist_clip: fields marched only that far give the same graph, in a
+        # fraction of the time on a large map (8 fields were half of a plan on office_g).
         d_fg = frontier_goal_metres(
-            coarser_oracle(ctx, settings.history_downsample), nodes, hist_g, settings.history_fields_max
+            coarser_oracle(ctx, settings.history_downsample), nodes, hist_g, settings.history_fields_max,
+            max_m=settings.dist_scale_m * settings.dist_clip,
         )
     graph = GraphInput(
         xy_r=normalised_xy(geometry, robots),
@@ -193,6 +256,16 @@ class GraphBatch:
     @property
     def size(self) -> int:
         return self.d_rf.shape[0]
+
+    def to(self, device: torch.device | str) -> "GraphBatch":
+        """The batch on ``device`` (the PPO learner's, ``train.device``); itself when already there."""
+        if self.d_rf.device == torch.device(device):
+            return self
+        move = {}
+        for f in dataclass_fields(self):
+            value = getattr(self, f.name)
+            move[f.name] = {k: v.to(device) for k, v in value.items()} if isinstance(value, dict) else value.to(device)
+        return GraphBatch(**move)
 
 
 def _pad2(arrays: list[np.ndarray], rows: int, cols: int, dtype) -> np.ndarray:

@@ -45,13 +45,19 @@ def read_payload(path: Path, what: str = "checkpoint") -> dict:
     return payload
 
 
+def cpu_state(module: torch.nn.Module) -> dict:
+    """``state_dict`` as CPU tensors: a learner on a GPU (``train.device``) writes files that load
+    anywhere, and rollout workers (CPU only) receive weights they can read."""
+    return {k: v.detach().cpu() for k, v in module.state_dict().items()}
+
+
 def model_payload(actor: Actor) -> dict:
     return {
         "format": MODEL_FORMAT,
         "version": FORMAT_VERSION,
         "arch": actor.arch.to_dict(),
         "sinkhorn_iters": actor.sinkhorn_iters,
-        "actor": actor.state_dict(),
+        "actor": cpu_state(actor),
     }
 
 
@@ -83,13 +89,18 @@ def check_arch(saved: dict, wanted: Arch, path: Path) -> Arch:
     One field may differ: ``dist_clip`` may be raised above the value the model was trained with.
     The distance embedding is a ReLU MLP of the normalised distance, defined for any distance, so a
     wider clip lets it tell apart distances the trained clip made equal (piecewise linearly past the
-    trained range); it changes no weight. A lower clip would cut into the trained range: refused."""
+    trained range); it changes no weight. A lower clip would cut into the trained range: refused.
+
+    ``history_max_nodes`` null in the config (None in ``wanted``) takes the model's value (files
+    saved before the field existed: 0, unbounded); a number must be the model's."""
     try:
         arch = Arch.from_dict(saved)
     except (TypeError, KeyError, ValueError):
         raise NcmError(f"checkpoint {path} has an incompatible architecture record") from None
     if wanted.dist_clip > arch.dist_clip:
         arch = replace(arch, dist_clip=wanted.dist_clip)
+    if wanted.history_max_nodes is None:
+        wanted = replace(wanted, history_max_nodes=arch.history_max_nodes)
     mine = wanted.to_dict()
     theirs = arch.to_dict()
     for key in mine:  # Arch fields are named after their planner.* config keys

@@ -46,7 +46,7 @@ from omegaconf import DictConfig
 from torch import nn
 
 from ncm_cli.errors import NcmError
-from ncm_cli.ncm.graph import SETS, GraphBatch
+from ncm_cli.ncm.graph import SETS, GraphBatch, history_cap
 
 NEG = -1e9  # "never": a finite stand-in for -inf keeps gradients free of NaN
 AFFINITIES = ("neural", "geodesic", "correlation")
@@ -69,6 +69,11 @@ class Arch:
     sinkhorn_scale: float
     dist_scale_m: float
     dist_clip: float
+    # The graph's history cap (``planner.history_max_nodes``): it changes no weight, but a model
+    # learns on the graphs it is given. Model files saved before the field existed were trained
+    # unbounded: the default 0 reads them so. None (``from_cfg`` of a null key): not chosen yet,
+    # the model file's value when one is loaded, else ``planner.new_model_history_max_nodes``.
+    history_max_nodes: int | None = 0
 
     @staticmethod
     def from_cfg(cfg: DictConfig) -> "Arch":
@@ -86,6 +91,7 @@ class Arch:
             sinkhorn_scale=float(cfg.sinkhorn_scale),
             dist_scale_m=float(cfg.dist_scale_m),
             dist_clip=float(cfg.dist_clip),
+            history_max_nodes=history_cap(cfg),
         )
         arch.validate()
         return arch
@@ -217,7 +223,7 @@ class DistanceEmbedding(nn.Module):
             on_at_0, on_at_clip = b1 > 0, w1 * self.clip + b1 > 0
             switching = torch.nonzero(on_at_0 != on_at_clip)[:, 0]
             always_on = (on_at_0 & on_at_clip).to(w1.dtype)
-        one, zero = torch.ones(1, dtype=w1.dtype), torch.zeros(1, dtype=w1.dtype)
+        one, zero = w1.new_ones(1), w1.new_zeros(1)
         return DistanceCoefficients(
             offset=torch.cat([b1[switching], zero]),
             slope=torch.cat([w1[switching], one]),
@@ -428,10 +434,10 @@ class MGNN(nn.Module):
             xy = batch.xy[s]
             index = SETS.index(s)
             if self.arch.type_encoding == "onehot":
-                flag = torch.zeros((*xy.shape[:-1], len(SETS)), dtype=xy.dtype)
+                flag = xy.new_zeros((*xy.shape[:-1], len(SETS)))
                 flag[..., index] = 1.0
             else:
-                flag = torch.full((*xy.shape[:-1], 1), index / (len(SETS) - 1), dtype=xy.dtype)
+                flag = xy.new_full((*xy.shape[:-1], 1), index / (len(SETS) - 1))
             parts.append(torch.cat([xy, flag], dim=-1))
         return torch.cat(parts, dim=1)
 
@@ -522,7 +528,7 @@ def log_sinkhorn(
         [torch.cat([scores, alpha.expand(b, n, 1)], dim=2), torch.cat([alpha.expand(b, 1, m), alpha.expand(b, 1, 1)], dim=2)],
         dim=1,
     )
-    ones = torch.ones(b, 1, dtype=torch.bool)
+    ones = row_mask.new_ones((b, 1))
     rv = torch.cat([row_mask, ones], dim=1)
     cv = torch.cat([col_mask, ones], dim=1)
     valid = rv[:, :, None] & cv[:, None, :]
@@ -553,6 +559,8 @@ class Actor(nn.Module):
 
     def __init__(self, arch: Arch, sinkhorn_iters: int, dustbin_init: float):
         super().__init__()
+        if arch.history_max_nodes is None:  # a model is always saved with the cap it learns on
+            raise ValueError("Arch.history_max_nodes is unresolved (actor_from_cfg / check_arch resolve it)")
         self.arch = arch
         self.sinkhorn_iters = int(sinkhorn_iters)
         self.mgnn = MGNN(arch) if arch.affinity != "geodesic" else None

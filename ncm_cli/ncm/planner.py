@@ -12,7 +12,8 @@ goals), run the actor (mGNN + Sinkhorn) once, then
   action, log-prob = sum over robots).
 
 Afterwards the robots' cells and the chosen goals join the history (de-duplicated on 40 cm
-cells, kept until ``reset``).
+cells, kept until ``reset``); the graph gets at most ``history_max_nodes`` of each set
+(``History.cells``), the cap the model was trained with.
 
 Training: inside ``with training_session(actor) as session:`` every NeuralCoMappingPlanner built
 (e.g. by ``run_episode`` in a rollout worker) uses that in-memory actor instead of a checkpoint,
@@ -23,7 +24,7 @@ always samples, and appends a ``Decision`` (graph, action, log-prob) per plan to
 from __future__ import annotations
 
 import contextlib
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 
 import numpy as np
 import torch
@@ -70,9 +71,22 @@ def training_session(actor: Actor):
         _SESSION = previous
 
 
+def new_model_arch(cfg: DictConfig) -> Arch:
+    """The architecture of a model built from ``cfg`` (``ncm train``): ``history_max_nodes`` null
+    means ``new_model_history_max_nodes``, so that new models learn on the bounded graph while
+    the config keeps running loaded models (the bundled one: unbounded) with their own value."""
+    arch = Arch.from_cfg(cfg)
+    if arch.history_max_nodes is None:
+        cap = int(cfg.get("new_model_history_max_nodes", 0))
+        if cap < 0:
+            raise NcmError(f"planner.new_model_history_max_nodes must be >= 0 (0: no cap), got {cap}")
+        arch = replace(arch, history_max_nodes=cap)
+    return arch
+
+
 def actor_from_cfg(cfg: DictConfig) -> Actor:
     """A fresh (untrained) actor of the configured architecture."""
-    return Actor(Arch.from_cfg(cfg), int(cfg.sinkhorn_iters), float(cfg.dustbin_init))
+    return Actor(new_model_arch(cfg), int(cfg.sinkhorn_iters), float(cfg.dustbin_init))
 
 
 def sample_rows(row_probs: np.ndarray, reach: np.ndarray, rng: np.random.Generator) -> np.ndarray:
@@ -155,6 +169,8 @@ class NeuralCoMappingPlanner(ClassicalPlanner):
                     resolve_model_path(cfg.checkpoint), wanted, int(cfg.sinkhorn_iters), float(cfg.dustbin_init)
                 )
         self.actor.eval()
+        if self.settings.history_max_nodes is None:  # null: the graph the model was trained on
+            self.settings = replace(self.settings, history_max_nodes=self.actor.arch.history_max_nodes)
         # An actor handed in (training, benchmarks) skips the checkpoint's arch check, so the graph
         # inputs it was built for (the fields both records share) are checked here.
         for key in sorted(GRAPH_INPUT_FIELDS):

@@ -7,6 +7,11 @@ as large as it gets in training. Each repeat evaluates all of them in the PPO up
 (``train.chunk_elements``) and back-propagates the policy loss, exactly as one mini-batch of
 ``ppo_update`` does for the actor. The figure is the median over ``repeats`` of the time per
 decision; the critic (a small CNN) is left out.
+
+The graphs are those a training run of this config learns on: the configured model's weights
+(untrained where there is none) with a new model's graph inputs (``history_max_nodes``: the
+configured value, or ``new_model_history_max_nodes`` while that is null), so the bounded
+history shows here; ``planner.history_max_nodes=0`` times the unbounded graph.
 """
 
 from __future__ import annotations
@@ -21,6 +26,7 @@ from ncm_cli.errors import NcmError
 from ncm_cli.geodesic import GeodesicSettings
 from ncm_cli.ncm.bench import bench_planner, bench_snapshot, median_ms, snapshot_context
 from ncm_cli.ncm.graph import build_graph, collate
+from ncm_cli.ncm.planner import new_model_arch
 from ncm_cli.train.ppo import chunks, graph_cost, padded_actions
 
 
@@ -30,7 +36,7 @@ def bench_learn(cfg: DictConfig) -> dict:
     n = int(bench.decisions)
     if n < 1:
         raise NcmError(f"train.bench.decisions={n} must be at least 1")
-    planner = bench_planner(pcfg)
+    planner = bench_planner(pcfg, new_model_arch(pcfg))
     settings = GeodesicSettings.from_cfg(cfg.geodesic)
     graphs, actions = [], []
     rng = np.random.default_rng(int(cfg.seed))
@@ -75,8 +81,9 @@ def bench_learn(cfg: DictConfig) -> dict:
             "chunks": len(groups),
             "robots": int(sizes[:, 0].max()),
             "frontier_nodes": int(sizes[:, 1].max()),
-            "history_robots_max": int(sizes[:, 2].max()),
+            "history_robots_max": int(sizes[:, 2].max()),  # in the graphs, after the cap
             "history_goals_max": int(sizes[:, 3].max()),
+            "history_max_nodes": planner.settings.history_max_nodes,
             "torch_threads": torch.get_num_threads(),
         },
     }

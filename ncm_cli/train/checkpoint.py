@@ -7,11 +7,12 @@ Written atomically (temporary file + os.replace) beside ``model.pt``, the actor 
 
 from __future__ import annotations
 
+import copy
 from pathlib import Path
 
 import numpy as np
 import torch
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig, OmegaConf, open_dict
 
 from ncm_cli.errors import NcmError, first_line
 from ncm_cli.ncm.io import (
@@ -20,6 +21,7 @@ from ncm_cli.ncm.io import (
     MODEL_FILE,
     TRAIN_FORMAT,
     atomic_torch_save,
+    cpu_state,
     load_actor_state,
     read_payload,
     save_model,
@@ -28,21 +30,45 @@ from ncm_cli.ncm.model import Actor, Arch
 from ncm_cli.train.critic import Critic
 
 
+def _on_cpu(value):
+    """``value`` (nested dicts / lists of tensors) with every tensor on the CPU."""
+    if torch.is_tensor(value):
+        return value.detach().cpu()
+    if isinstance(value, dict):
+        return {k: _on_cpu(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return type(value)(_on_cpu(v) for v in value)
+    return value
+
+
+def stored_config(cfg: DictConfig, actor: Actor) -> DictConfig:
+    """The config a resume rebuilds the actor from: ``planner.history_max_nodes`` null is
+    replaced by the value the actor has (``train.init``'s model's, or a new model's default),
+    so that the resumed run cannot pick another one."""
+    if "planner" not in cfg or cfg.planner.get("history_max_nodes", 0) is not None:
+        return cfg
+    cfg = copy.deepcopy(cfg)
+    with open_dict(cfg):
+        cfg.planner.history_max_nodes = actor.arch.history_max_nodes
+    return cfg
+
+
 def save_checkpoint(run_dir: Path, actor: Actor, critic: Critic, optimizer: torch.optim.Optimizer,
                     rng: np.random.Generator, counters: dict, cfg: DictConfig) -> Path:
     path = Path(run_dir) / CHECKPOINT_FILE
+    # CPU tensors whatever train.device was: a checkpoint loads on any machine.
     payload = {
         "format": TRAIN_FORMAT,
         "version": FORMAT_VERSION,
         "arch": actor.arch.to_dict(),
         "sinkhorn_iters": actor.sinkhorn_iters,
-        "actor": actor.state_dict(),
-        "critic": critic.state_dict(),
-        "optimizer": optimizer.state_dict(),
+        "actor": cpu_state(actor),
+        "critic": cpu_state(critic),
+        "optimizer": _on_cpu(optimizer.state_dict()),
         "rng_numpy": rng.bit_generator.state,
         "rng_torch": torch.get_rng_state(),
         "counters": dict(counters),
-        "config": OmegaConf.to_yaml(cfg, resolve=True),
+        "config": OmegaConf.to_yaml(stored_config(cfg, actor), resolve=True),
     }
     atomic_torch_save(payload, path)
     save_model(actor, Path(run_dir) / MODEL_FILE)

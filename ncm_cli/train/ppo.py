@@ -9,6 +9,12 @@ Graphs differ in size, so a mini-batch is evaluated in chunks of similar-sized g
 together (``chunk_elements`` bounds the padded size of one chunk); the chunks' gradients add
 up to the mini-batch gradient exactly, since every loss term is a sum over decisions divided by
 the mini-batch size.
+
+``train.device``: the update runs there. The actor, the critic and the optimiser state move to
+it for ``ppo_update`` and back to the CPU after, so everything else (rollout weights, critic
+values for GAE, checkpoints) only ever sees CPU tensors; the rollout batch stays on the CPU and
+each chunk is copied over. Moving a few hundred thousand parameters costs nothing beside an
+update of hundreds of decisions.
 """
 
 from __future__ import annotations
@@ -19,6 +25,7 @@ import numpy as np
 import torch
 from omegaconf import DictConfig
 
+from ncm_cli.errors import NcmError
 from ncm_cli.ncm.graph import GraphInput, collate
 from ncm_cli.ncm.model import Actor
 from ncm_cli.train.critic import Critic
@@ -39,6 +46,7 @@ class PPOSettings:
     norm_adv: bool
     target_kl: float | None
     chunk_elements: int
+    device: str = "cpu"
 
     @staticmethod
     def from_cfg(t: DictConfig) -> "PPOSettings":
@@ -55,7 +63,39 @@ class PPOSettings:
             norm_adv=bool(t.norm_adv),
             target_kl=None if t.target_kl is None else float(t.target_kl),
             chunk_elements=int(t.chunk_elements),
+            # Run configs stored before the key existed trained on the CPU.
+            device=learner_device(str(t.get("device", "cpu"))),
         )
+
+
+DEVICES = ("auto", "cpu", "cuda")
+
+
+def learner_device(name: str) -> str:
+    """``train.device``: auto = cuda where torch sees a GPU, else cpu; cuda without one: NcmError."""
+    if name not in DEVICES:
+        raise NcmError(f"train.device={name!r} is not valid; choose one of: {', '.join(DEVICES)}")
+    if name == "auto":
+        return "cuda" if torch.cuda.is_available() else "cpu"
+    if name == "cuda" and not torch.cuda.is_available():
+        raise NcmError("train.device=cuda, but torch sees no CUDA GPU here; use train.device=cpu or auto")
+    return name
+
+
+def move_learner(actor: Actor, critic: Critic, optimizer: torch.optim.Optimizer, device: str) -> None:
+    """Actor, critic and the optimiser's state onto ``device``. Between the CPU and a GPU,
+    ``Module.to`` keeps the parameter objects, so the optimiser (and the actor's cached weight
+    terms) still hold them; its state is moved by hand, except Adam's step counts, which torch
+    keeps on the CPU unless the optimiser is capturable or fused."""
+    held = [p for module in (actor, critic) for p in module.parameters()]
+    actor.to(device)
+    critic.to(device)
+    if any(a is not b for a, b in zip(held, (p for module in (actor, critic) for p in module.parameters()))):
+        raise RuntimeError(f"moving the learner to {device} replaced its parameters; the optimiser would train stale ones")
+    for state in optimizer.state.values():
+        for key, value in state.items():
+            if torch.is_tensor(value) and key != "step":
+                state[key] = value.to(device)
 
 
 def gae(rewards: np.ndarray, values: np.ndarray, bootstrap: float, gamma: float, lam: float) -> np.ndarray:
@@ -149,18 +189,21 @@ def padded_actions(actions: list[np.ndarray]) -> torch.Tensor:
 
 def ppo_losses(actor: Actor, critic: Critic, data: RolloutBatch, idx: np.ndarray, adv: torch.Tensor,
                s: PPOSettings, denom: int) -> tuple[torch.Tensor, dict]:
-    """Loss of the decisions ``idx`` (summed, divided by ``denom``) and their statistics (sums)."""
-    batch = collate([data.graphs[i] for i in idx])
-    new_logp, entropy = actor.evaluate(batch, padded_actions([data.actions[i] for i in idx]))
+    """Loss of the decisions ``idx`` (summed, divided by ``denom``) and their statistics (sums),
+    computed on the device the actor is on."""
+    device = actor.dustbin.device
+    batch = collate([data.graphs[i] for i in idx]).to(device)
+    new_logp, entropy = actor.evaluate(batch, padded_actions([data.actions[i] for i in idx]).to(device))
     t = torch.from_numpy(idx)
-    logratio = new_logp - data.log_probs[t]
+    adv = adv.to(device)
+    logratio = new_logp - data.log_probs[t].to(device)
     ratio = logratio.exp()
     pg = torch.max(-adv * ratio, -adv * ratio.clamp(1.0 - s.clip, 1.0 + s.clip))
-    value = critic(data.maps[t], data.scalars[t])
-    ret = data.returns[t]
+    value = critic(data.maps[t].to(device), data.scalars[t].to(device))
+    ret = data.returns[t].to(device)
     v_loss = (value - ret) ** 2
     if s.clip_value:
-        old = data.values[t]
+        old = data.values[t].to(device)
         clipped = old + (value - old).clamp(-s.clip, s.clip)
         v_loss = torch.max(v_loss, (clipped - ret) ** 2)
     v_loss = 0.5 * v_loss
@@ -202,6 +245,21 @@ def ppo_update(actor: Actor, critic: Critic, optimizer: torch.optim.Optimizer, d
     costs = np.array([graph_cost(g, heads, actor.arch.edge_hidden) for g in data.graphs], dtype=np.int64)
     params = [p for group in optimizer.param_groups for p in group["params"]]
     n_mb = max(1, min(s.minibatches, n))
+    move_learner(actor, critic, optimizer, s.device)
+    try:
+        out = _epochs(actor, critic, optimizer, data, s, rng, costs, params, n_mb)
+    finally:
+        move_learner(actor, critic, optimizer, "cpu")
+        actor.eval()
+        critic.eval()
+    y = data.returns.numpy()
+    var = float(np.var(y))
+    out["explained_var"] = float(1.0 - np.var(y - data.values.numpy()) / var) if var > 0 else float("nan")
+    return out
+
+
+def _epochs(actor, critic, optimizer, data, s, rng, costs, params, n_mb) -> dict:
+    n = len(data)
     totals: dict[str, float] = {}
     seen = 0
     grad_norms = []
@@ -226,11 +284,6 @@ def ppo_update(actor: Actor, critic: Critic, optimizer: torch.optim.Optimizer, d
             optimizer.step()
         if s.target_kl is not None and epoch_kl / max(1, epoch_n) > s.target_kl:
             break
-    actor.eval()
-    critic.eval()
     out = {key: value / max(1, seen) for key, value in totals.items()}
     out["grad_norm"] = float(np.mean(grad_norms)) if grad_norms else 0.0
-    y = data.returns.numpy()
-    var = float(np.var(y))
-    out["explained_var"] = float(1.0 - np.var(y - data.values.numpy()) / var) if var > 0 else float("nan")
     return out

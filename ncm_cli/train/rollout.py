@@ -102,8 +102,8 @@ def _worker_init() -> None:
     torch.set_num_threads(1)
 
 
-def _weights_as_bytes(payload: dict) -> dict:
-    """``payload`` with its actor weights as ``torch.save`` bytes, the one form ``_actor_for``
+def weights_as_bytes(payload: dict) -> dict:
+    """``payload`` with its actor weights as ``torch.save`` bytes, the one form ``actor_for``
     reads. Tensors pickled as they are travel to a worker process as shared-memory file
     descriptors that it fetches from a server thread in this process; a worker killed mid-fetch
     (out of memory) makes that thread print a traceback over the one-line error."""
@@ -112,7 +112,8 @@ def _weights_as_bytes(payload: dict) -> dict:
     return {**payload, "actor": buffer.getvalue()}
 
 
-def _actor_for(payload: dict) -> Actor:
+def actor_for(payload: dict) -> Actor:
+    """The worker's actor with ``payload``'s weights (``weights_as_bytes`` form)."""
     global _WORKER_ACTOR
     if _WORKER_ACTOR is None or _WORKER_ACTOR[0] != payload["arch"]:
         actor = Actor(Arch.from_dict(payload["arch"]), payload["sinkhorn_iters"], 0.0)
@@ -131,7 +132,7 @@ def rollout_episode(cfg_container: dict, actor_payload: dict, scene: str, seed: 
     t0 = time.perf_counter()
     cfg = OmegaConf.create(cfg_container)
     tcfg = cfg.train
-    actor = _actor_for(actor_payload)
+    actor = actor_for(actor_payload)
     observer = RolloutObserver(int(tcfg.critic_size))
     with training_session(actor) as session:
         result = run_episode(cfg, scene, int(seed), observer)
@@ -176,22 +177,26 @@ class RolloutPool:
 
     def run(self, cfg_container: dict, actor_payload: dict, jobs: list[tuple[str, int]], on_done=None) -> list[EpisodeRollout]:
         """Episodes for ``jobs`` [(scene, seed)], in job order; ``on_done(rollout)`` as each ends."""
-        actor_payload = _weights_as_bytes(actor_payload)
+        actor_payload = weights_as_bytes(actor_payload)
+        return self.map(rollout_episode, [(cfg_container, actor_payload, s, seed) for s, seed in jobs], on_done)
+
+    def map(self, fn, arg_tuples: list[tuple], on_done=None) -> list:
+        """``fn(*args)`` for each tuple on the workers, results in order; ``on_done(result)`` as
+        each ends. ``fn`` must be a module-level function (the workers import it)."""
         if self._pool is None:
             threads = torch.get_num_threads()
             out = []
             try:
                 torch.set_num_threads(1)
-                for scene, seed in jobs:
-                    out.append(rollout_episode(cfg_container, actor_payload, scene, seed))
+                for args in arg_tuples:
+                    out.append(fn(*args))
                     if on_done is not None:
                         on_done(out[-1])
             finally:
                 torch.set_num_threads(threads)
             return out
-        futures = {self._pool.submit(rollout_episode, cfg_container, actor_payload, s, seed): i
-                   for i, (s, seed) in enumerate(jobs)}
-        results: list[EpisodeRollout | None] = [None] * len(jobs)
+        futures = {self._pool.submit(fn, *args): i for i, args in enumerate(arg_tuples)}
+        results: list = [None] * len(arg_tuples)
         pending = set(futures)
         while pending:
             done, pending = wait(pending, return_when=FIRST_COMPLETED)
@@ -199,7 +204,7 @@ class RolloutPool:
                 results[futures[future]] = future.result()
                 if on_done is not None:
                     on_done(results[futures[future]])
-        return results  # type: ignore[return-value]
+        return results
 
     def close(self, now: bool = False) -> None:
         """Shut the workers down; ``now`` (an interrupt): end running episodes instead of waiting."""

@@ -32,8 +32,11 @@ from ncm_cli.ncm.model import Arch
 from ncm_cli.ncm.planner import actor_from_cfg
 from ncm_cli.train.checkpoint import checkpoint_config, load_init_critic, read_checkpoint, restore, save_checkpoint
 from ncm_cli.train.critic import Critic
+from ncm_cli.train.imitation import (
+    WARMSTART_COLUMNS, WARMSTART_FILE, Buffer, check_warmstart, fit, labelled_episode, teacher_config,
+)
 from ncm_cli.train.ppo import PPOSettings, RolloutBatch, ppo_update
-from ncm_cli.train.rollout import RolloutPool, default_workers
+from ncm_cli.train.rollout import RolloutPool, default_workers, weights_as_bytes
 
 METRICS_FILE = "metrics.csv"
 METRIC_COLUMNS = [
@@ -101,6 +104,7 @@ def validate(cfg: DictConfig) -> None:
     if t.workers is not None and int(t.workers) < 1:
         raise NcmError(f"train.workers must be >= 1 or null, got {t.workers}")
     check_episode_config(cfg)
+    check_warmstart(t)
 
 
 class Trainer:
@@ -149,8 +153,8 @@ class Trainer:
         # Rows written after the last checkpoint belong to updates that will run again.
         return [r for r in rows if r.get("update", "").isdigit() and int(r["update"]) <= self.counters["update"]]
 
-    def _jobs(self) -> list[tuple[str, int]]:
-        n = int(self.t.episodes_per_update)
+    def _jobs(self, n: int | None = None) -> list[tuple[str, int]]:
+        n = int(self.t.episodes_per_update) if n is None else n
         scenes = self.rng.integers(len(self.specs), size=n)
         seeds = self.rng.integers(0, 2**31 - 1, size=n)
         return [(self.specs[int(i)], int(s)) for i, s in zip(scenes, seeds)]
@@ -167,7 +171,8 @@ class Trainer:
             f"{self.workers} worker(s), {len(self.specs)} training scene(s), {self.cfg.robots} robots, "
             f"sim={self.cfg.sim.name} -> {self.run_dir}"
         )
-        if start >= total:
+        warm_left = self._warmstart_left()
+        if start >= total and not warm_left:
             console.print(f"nothing to do: {start} of {total} updates already done (raise train.updates)")
             return self.run_dir
         cfg_container = OmegaConf.to_container(self.cfg, resolve=True)
@@ -181,6 +186,8 @@ class Trainer:
         saved = start
         try:
             with progress:
+                if warm_left:
+                    self._warmstart(pool, cfg_container, progress)
                 updates_task = progress.add_task("updates", total=total, completed=start, info="")
                 episodes_task = progress.add_task("  episodes", total=int(self.t.episodes_per_update), info="")
                 for update in range(start + 1, total + 1):
@@ -201,16 +208,89 @@ class Trainer:
             raise
         except BrokenProcessPool:
             interrupted = True  # the pool is unusable: end the surviving workers, do not wait
-            died = f"a rollout worker process died (killed, or out of memory?) during update {self.counters['update'] + 1}"
-            if saved == 0:
+            warm = int(self.counters.get("warmstart_iteration", 0))
+            during = (f"update {self.counters['update'] + 1}" if self.counters["update"] or not self._warmstart_left()
+                      else f"warm-start iteration {warm + 1}")
+            died = f"a rollout worker process died (killed, or out of memory?) during {during}"
+            if saved == 0 and warm == 0:
                 raise RunAborted(f"{died}; no update was saved yet: run the same command again with a new out=") from None
+            held = f"update {saved}" if saved else f"warm-start iteration {warm}"
             raise RunAborted(
-                f"{died}; the checkpoint holds update {saved}: continue with `ncm train resume={self.run_dir}`"
+                f"{died}; the checkpoint holds {held}: continue with `ncm train resume={self.run_dir}`"
             ) from None
         finally:
             pool.close(now=interrupted)
         console.print(f"wrote {self.run_dir / METRICS_FILE}, {self.run_dir / CHECKPOINT_FILE}, {self.run_dir / 'model.pt'}")
         return self.run_dir
+
+    def _warmstart_left(self) -> int:
+        if self.t.get("warmstart") is None or int(self.counters["update"]) > 0:
+            return 0  # PPO has begun: the warm start is over, whatever its count says
+        return max(0, int(self.t.warmstart_iterations) - int(self.counters.get("warmstart_iteration", 0)))
+
+    def _warmstart(self, pool: RolloutPool, cfg_container: dict, progress) -> None:
+        """DAgger iterations from ``train.warmstart`` (ncm_cli/train/imitation.py), each saved."""
+        t = self.t
+        teacher = teacher_config(self.cfg)
+        optimizer = torch.optim.Adam(
+            [{"params": list(self.actor.parameters()), "lr": float(t.warmstart_lr)},
+             {"params": list(self.critic.parameters()), "lr": float(t.lr_critic)}],
+            eps=float(t.adam_eps),
+        )
+        buffer = Buffer.empty()
+        rows = runio.read_csv(self.run_dir / WARMSTART_FILE) if (self.run_dir / WARMSTART_FILE).is_file() else []
+        done = int(self.counters.get("warmstart_iteration", 0))
+        rows = [r for r in rows if str(r.get("iteration", "")).isdigit() and int(r["iteration"]) <= done]
+        total = int(t.warmstart_iterations)
+        task = progress.add_task(f"warm start ({t.warmstart})", total=total, completed=done, info="")
+        episodes_task = progress.add_task("  episodes", total=int(t.warmstart_episodes), info="")
+        for iteration in range(done + 1, total + 1):
+            t0 = time.perf_counter()
+            progress.reset(episodes_task, total=int(t.warmstart_episodes))
+            payload = weights_as_bytes(model_payload(self.actor))
+            pairs = self._jobs(int(t.warmstart_episodes) // 2)
+            jobs = [(cfg_container, payload, teacher, scene, seed, drives)
+                    for scene, seed in pairs for drives in (True, False)]
+            episodes = pool.map(labelled_episode, jobs, on_done=lambda ep: progress.update(episodes_task, advance=1))
+            t1 = time.perf_counter()
+            buffer.add(episodes, self.critic, self.settings.gamma, int(t.warmstart_buffer))
+            stats = fit(self.actor, self.critic, optimizer, buffer, t, self.rng)
+            t2 = time.perf_counter()
+            self.counters["warmstart_iteration"] = iteration
+            self.counters["env_steps"] += int(sum(ep.result["steps"] for ep in episodes))
+            self.counters["wall_s"] += t2 - t0
+            teach = [ep for ep in episodes if ep.teacher_drives]
+            student = [ep for ep in episodes if not ep.teacher_drives]
+            t_steps = _mean([ep.result["steps"] for ep in teach])
+            s_steps = _mean([ep.result["steps"] for ep in student])
+            row = {
+                "iteration": iteration,
+                "episodes": len(episodes),
+                "decisions": int(sum(len(ep.graphs) for ep in episodes)),
+                "buffer_decisions": len(buffer),
+                "label_loss": _round(stats["label_loss"]),
+                "agreement": _round(sum(ep.agreed for ep in episodes) / max(1, sum(ep.labelled for ep in episodes))),
+                "v_loss": _round(stats["v_loss"]),
+                "teacher_steps_mean": t_steps,
+                "student_steps_mean": s_steps,
+                "student_vs_teacher": round(s_steps / t_steps, 4) if t_steps > 0 else float("nan"),
+                "teacher_coverage_mean": _mean([ep.result["coverage"] for ep in teach]),
+                "student_coverage_mean": _mean([ep.result["coverage"] for ep in student]),
+                "student_complete_frac": _mean([float(ep.terminal) for ep in student]),
+                "rollout_s": round(t1 - t0, 3),
+                "update_s": round(t2 - t1, 3),
+                "wall_s": round(self.counters["wall_s"], 3),
+            }
+            rows.append(row)
+            runio.write_csv(self.run_dir / WARMSTART_FILE, rows, WARMSTART_COLUMNS)
+            save_checkpoint(self.run_dir, self.actor, self.critic, self.optimizer, self.rng, self.counters, self.cfg)
+            progress.update(task, advance=1, info=f"student/teacher steps {row['student_vs_teacher']}")
+            progress.console.print(
+                f"warm start {iteration}/{total}: teacher {t_steps:.0f} steps, student {s_steps:.0f} "
+                f"(x{row['student_vs_teacher']}), label loss {row['label_loss']:.4g}, agreement {row['agreement']:.3f}, "
+                f"{row['decisions']} decisions, {row['rollout_s']:.0f}+{row['update_s']:.0f} s"
+            )
+        progress.remove_task(episodes_task)
 
     def _one_update(self, update: int, pool: RolloutPool, cfg_container: dict, progress, episodes_task) -> dict:
         t0 = time.perf_counter()

@@ -1,0 +1,157 @@
+"""The DAgger warm start (train.warmstart): labels, the fit, the trainer stage and its resume."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from omegaconf import OmegaConf
+
+from ncm_cli.config import compose
+from ncm_cli.errors import NcmError
+from ncm_cli.experiments import runio
+from ncm_cli.ncm.model import Actor
+from ncm_cli.ncm.planner import actor_from_cfg
+from ncm_cli.ncm.io import model_payload
+from ncm_cli.train.checkpoint import read_checkpoint
+from ncm_cli.train.critic import Critic
+from ncm_cli.train.imitation import Buffer, fit, label_losses, labelled_episode, node_indices, teacher_config
+from ncm_cli.train.rollout import weights_as_bytes
+from ncm_cli.train.trainer import train_cli, train_overrides
+
+SHORT = [
+    "scene=procedural:small:0",
+    "train.scenes=procedural:small:0-2",
+    "train.workers=1",
+    "episode.max_steps_base=60",
+    "episode.max_steps_per_m2=0",
+]
+
+
+def cfg_of(*extra: str):
+    return compose(train_overrides(SHORT + ["train.warmstart=coscan", *extra]))
+
+
+def test_node_indices_match_goals_to_nodes():
+    nodes = np.array([[1, 2], [3, 4], [5, 6]])
+    goals = np.array([[3, 4], [-1, -1], [9, 9], [1, 2]])
+    assert node_indices(nodes, goals).tolist() == [1, -1, -1, 0]
+    assert node_indices(np.zeros((0, 2), np.int64), goals).tolist() == [-1] * 4
+
+
+def episode_pair(cfg, scene="procedural:small:1", seed=3):
+    actor = actor_from_cfg(cfg.planner)
+    payload = weights_as_bytes(model_payload(actor))
+    container = OmegaConf.to_container(cfg, resolve=True)
+    teacher = teacher_config(cfg)
+    return actor, [labelled_episode(container, payload, teacher, scene, seed, drives) for drives in (True, False)]
+
+
+def test_a_teacher_driven_episode_is_the_teachers_own_and_every_plan_is_labelled():
+    from ncm_cli.episode import run_episode
+
+    cfg = cfg_of()
+    _, (teacher_ep, student_ep) = episode_pair(cfg)
+    coscan = run_episode(compose(SHORT + ["sim=grid", "planner=coscan"]), "procedural:small:1", 3)
+    assert teacher_ep.result["steps"] == coscan.steps and teacher_ep.result["coverage"] == coscan.coverage
+    assert teacher_ep.result["plans"] == coscan.plans == len(teacher_ep.graphs)
+    for ep in (teacher_ep, student_ep):
+        assert len(ep.graphs) == len(ep.labels) == len(ep.rewards) == len(ep.maps) > 0
+        assert ep.labelled > 0 and 0 <= ep.agreed <= ep.labelled
+        for graph, label in zip(ep.graphs, ep.labels):
+            assert label.shape == (len(graph.xy_r),)
+            ok = label >= 0
+            assert graph.reach_rf[np.flatnonzero(ok), label[ok]].all()  # labels are reachable nodes
+    # The student drives otherwise: an untrained actor does not repeat CoScan's episode.
+    assert student_ep.result["steps"] != teacher_ep.result["steps"] or student_ep.agreed < student_ep.labelled
+
+
+def test_fitting_the_labels_raises_their_likelihood_and_fits_the_critic():
+    cfg = cfg_of("train.warmstart_epochs=6", "train.warmstart_minibatch=16")
+    actor, episodes = episode_pair(cfg)
+    critic = Critic.from_cfg(cfg.train)
+    buffer = Buffer.empty()
+    buffer.add(episodes, critic, 0.99, keep=5)
+    idx = np.arange(len(buffer))
+
+    def nll() -> float:
+        with torch.no_grad():
+            total, _, count = label_losses(actor, buffer.graphs, buffer.labels, idx)
+        return float(total) / count
+
+    before = nll()
+    optimizer = torch.optim.Adam([{"params": list(actor.parameters()), "lr": 1e-3},
+                                  {"params": list(critic.parameters()), "lr": 1e-3}])
+    stats = fit(actor, critic, optimizer, buffer, cfg.train, np.random.default_rng(0))
+    assert nll() < 0.8 * before, (before, nll())
+    assert np.isfinite(stats["label_loss"]) and np.isfinite(stats["v_loss"])
+
+
+def test_the_buffer_keeps_only_the_last_iterations(tmp_path):
+    cfg = cfg_of()
+    _, episodes = episode_pair(cfg)
+    critic = Critic.from_cfg(cfg.train)
+    buffer = Buffer.empty()
+    for _ in range(3):
+        buffer.add(episodes, critic, 0.99, keep=2)
+    per_iteration = sum(len(ep.graphs) for ep in episodes)
+    maps, scalars, returns = buffer.tensors()
+    assert len(buffer) == len(buffer.labels) == len(maps) == len(returns) == 2 * per_iteration
+
+
+def test_warm_start_then_ppo_saves_resumes_and_records_the_teacher_beside_the_student(tmp_path):
+    run = tmp_path / "run"
+    cfg = cfg_of("train.warmstart_iterations=2", "train.warmstart_episodes=2", "train.updates=1",
+                 "train.episodes_per_update=1", "train.minibatches=2", "train.epochs=1", "train.device=cpu",
+                 f"out={run}")
+    # Stop after the first warm-start iteration, as an interrupted run would.
+    first = OmegaConf.merge(cfg, {"train": {"warmstart_iterations": 1, "updates": 0}})
+    with pytest.raises(NcmError):  # updates=0 is refused before anything runs
+        train_cli(first)
+    first = OmegaConf.merge(cfg, {"train": {"warmstart_iterations": 1}})
+    train_cli(first)
+    rows = runio.read_csv(run / "warmstart.csv")
+    assert [r["iteration"] for r in rows] == ["1"]
+    assert float(rows[0]["teacher_steps_mean"]) > 0 and float(rows[0]["student_steps_mean"]) > 0
+    assert 0.0 <= float(rows[0]["agreement"]) <= 1.0
+    assert read_checkpoint(run)["counters"]["update"] == 1
+    assert read_checkpoint(run)["counters"]["warmstart_iteration"] == 1
+
+
+def test_resume_goes_on_with_the_next_warm_start_iteration(tmp_path):
+    run = tmp_path / "run"
+    cfg = cfg_of("train.warmstart_iterations=1", "train.warmstart_episodes=2", "train.updates=1",
+                 "train.episodes_per_update=1", "train.minibatches=2", "train.epochs=1", f"out={run}")
+    from ncm_cli.train.trainer import Trainer
+
+    trainer = Trainer(cfg, run)
+    trainer.counters["update"] = 0
+    # Run the warm start alone (no PPO update), as if stopped right after it.
+    from ncm_cli.train.rollout import RolloutPool
+
+    pool = RolloutPool(1)
+    from rich.progress import Progress
+
+    with Progress(disable=True) as progress:
+        run.mkdir(parents=True)
+        trainer._warmstart(pool, OmegaConf.to_container(cfg, resolve=True), progress)
+    assert read_checkpoint(run)["counters"] == {**trainer.counters}
+    resumed = train_cli(None, resume_dir=run, overrides=["train.warmstart_iterations=2"])
+    rows = runio.read_csv(resumed / "warmstart.csv")
+    assert [r["iteration"] for r in rows] == ["1", "2"]
+    assert read_checkpoint(run)["counters"]["update"] == 1
+
+
+@pytest.mark.parametrize(
+    "override, message",
+    [
+        ("train.warmstart=ncm", "the teacher must be another planner"),
+        ("train.warmstart=nope", "nope"),
+        ("train.warmstart_episodes=3", "must be even"),
+        ("train.warmstart_iterations=0", "train.warmstart_iterations must be >= 1"),
+    ],
+)
+def test_bad_warm_start_settings_are_one_line(tmp_path, override, message):
+    cfg = compose(train_overrides(SHORT + ["train.warmstart=coscan", override, f"out={tmp_path / 'r'}"]))
+    with pytest.raises(NcmError, match=message):
+        train_cli(cfg)
