@@ -72,15 +72,8 @@ def bench_snapshot(cfg: DictConfig, spec: str, n_robots: int, n_frontiers: int, 
         raise NcmError(f"bench scene {spec} has fewer than {n_frontiers} frontier nodes; use a larger scene")
     keep = np.sort(rng.choice(len(frontiers.nodes), n_frontiers, replace=False))
     frontiers = FrontierSet(frontiers.cells, frontiers.nodes[keep], frontiers.node_sizes[keep])
-    open_cells = np.argwhere(occ.open)
-    near = open_cells[np.argsort(((open_cells - centres[0]) ** 2).sum(axis=1))[: max(50, 10 * n_robots)]]
-    robots = near[rng.choice(len(near), n_robots, replace=False)]
-    history = History(float(cfg.planner.history_cell_m))
-    res = geometry.resolution
-    for _ in range(cycles):
-        history.add_robots(open_cells[rng.integers(len(open_cells), size=n_robots)], res)
-        history.add_goals(open_cells[rng.integers(len(open_cells), size=n_robots)], res)
-    return occ, frontiers, robots.astype(np.int64), history
+    robots, history = robots_and_history(occ, centres[0], n_robots, cycles, cfg, rng)
+    return occ, frontiers, robots, history
 
 
 def grown_snapshot(cfg: DictConfig, spec: str, n_robots: int, n_frontiers: int, explored_frac: float,
@@ -136,15 +129,22 @@ def grown_snapshot(cfg: DictConfig, spec: str, n_robots: int, n_frontiers: int, 
         kept_blocks = {tuple(b) for b in (frontiers.nodes[keep] // k).tolist()}
         own = np.array([tuple(b) in kept_blocks for b in (frontiers.cells // k).tolist()], dtype=bool)
         frontiers = FrontierSet(frontiers.cells[own], frontiers.nodes[keep], frontiers.node_sizes[keep])
+    robots, history = robots_and_history(occ, first, n_robots, cycles, cfg, rng)
+    return occ, frontiers, robots, history
+
+
+def robots_and_history(occ, start_cell, n_robots: int, cycles: int, cfg: DictConfig, rng: np.random.Generator):
+    """Robots among the open cells nearest ``start_cell``, and a history of ``cycles`` past
+    plans with robot cells and goals anywhere on the open area."""
     open_cells = np.argwhere(occ.open)
-    near_start = open_cells[np.argsort(((open_cells - first) ** 2).sum(axis=1))[: max(50, 10 * n_robots)]]
-    robots = near_start[rng.choice(len(near_start), n_robots, replace=False)]
+    near = open_cells[np.argsort(((open_cells - start_cell) ** 2).sum(axis=1))[: max(50, 10 * n_robots)]]
+    robots = near[rng.choice(len(near), n_robots, replace=False)]
     history = History(float(cfg.planner.history_cell_m))
-    res = geometry.resolution
+    res = occ.geometry.resolution
     for _ in range(cycles):
         history.add_robots(open_cells[rng.integers(len(open_cells), size=n_robots)], res)
         history.add_goals(open_cells[rng.integers(len(open_cells), size=n_robots)], res)
-    return occ, frontiers, robots.astype(np.int64), history
+    return robots.astype(np.int64), history
 
 
 def snapshot_context(occ, frontiers, robots, settings, seed) -> PlanningContext:
