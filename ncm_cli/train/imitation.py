@@ -280,7 +280,7 @@ def fit(actor: Actor, critic: Critic, optimizer: torch.optim.Optimizer, buffer: 
                 sel = torch.from_numpy(mb)
                 v_loss = 0.5 * ((critic(maps[sel], scalars[sel]) - returns[sel]) ** 2)
                 (float(t.vf_coef) * v_loss.mean()).backward()
-                v_sum += float(v_loss.sum())
+                v_sum += float(v_loss.detach().sum())
                 v_n += len(mb)
                 torch.nn.utils.clip_grad_norm_(params, float(t.max_grad_norm))
                 optimizer.step()
