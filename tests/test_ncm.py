@@ -630,7 +630,7 @@ SMALL_BENCH = ["planner.bench.scene=procedural:small:0", "planner.bench.frontier
 
 
 def test_bench_plan_json_reports_both_cases():
-    """`ncm bench plan --json`: the three figures on the 300-frontier snapshot and on the large
+    """`ncm bench plan --json`: the five figures on the 300-frontier snapshot and on the large
     map, here shrunk to a procedural scene (the slow test below runs the real one)."""
     import json
     import subprocess
@@ -644,7 +644,7 @@ def test_bench_plan_json_reports_both_cases():
     assert proc.returncode == 0, proc.stderr
     out = json.loads(proc.stdout.strip().splitlines()[-1])
     for case in (out, out["large_map"]):
-        assert set(case["plan_ms"]) == set(case["plan_cpu_ms"]) == {"ncm_network", "ncm_total", "coscan"}
+        assert set(case["plan_ms"]) == set(case["plan_cpu_ms"]) == {"ncm_network", "ncm_total", "coscan", "ans_cen", "ans_decen"}
         assert all(v > 0 for v in case["plan_ms"].values())
         assert case["snapshot"]["robots"] == 3 and case["snapshot"]["history_max_nodes"] == 16
     assert out["snapshot"]["frontier_nodes"] == 20

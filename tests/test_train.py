@@ -110,7 +110,10 @@ def synthetic_batch(cfg, n=24, seed=0) -> RolloutBatch:
     maps = torch.from_numpy(rng.integers(0, 256, (n, CHANNELS, size, size), dtype=np.uint8))
     adv = torch.from_numpy(rng.normal(size=n)).float()
     values = torch.zeros(n)
-    batch = RolloutBatch(graphs, actions, logp, maps, torch.rand(n, SCALARS), values, adv, adv + values)
+    from ncm_cli.ncm.planner import Decision
+
+    records = [Decision(0, g, a, 0.0) for g, a in zip(graphs, actions)]
+    batch = RolloutBatch(records, logp, maps, torch.rand(n, SCALARS), values, adv, adv + values)
     return actor, batch
 
 

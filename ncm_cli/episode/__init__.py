@@ -174,6 +174,7 @@ class Episode:
         self.step = 0
         self.occ: OccupancyMap | None = None
         self.obs: Observation | None = None
+        self.robot_maps: tuple[OccupancyMap, ...] | None = None  # at the end, for per_robot_maps planners
         self._loop = self._run()
         self._started = False
 
@@ -204,7 +205,10 @@ class Episode:
         truth, truth_cells, max_steps, planner_rng, seed = self.truth, self.truth_cells, self.max_steps, self.planner_rng, self.seed
         scene, cell_area = self.scene, geometry.resolution**2
         sim = make_simulator(cfg)
-        mapper = Mapper(geometry, self.robot, cfg.mapping)
+        # A decentralised planner (ANS-DeCen) also gets one map per robot, and each robot's local
+        # planner drives on its own map; the fused map stays the team's map for coverage and the end.
+        per_robot = bool(getattr(planner, "per_robot_maps", False))
+        mapper = Mapper(geometry, self.robot, cfg.mapping, per_robot=per_robot)
         local = LocalPlanner(geometry, self.robot, cfg.planner)
         controller = Controller(cfg.controller, self.robot.motion)
         geodesic_settings = GeodesicSettings.from_cfg(cfg.geodesic)
@@ -266,6 +270,7 @@ class Episode:
                     ctx = PlanningContext(
                         step=step, map=occ, frontiers=frontiers, robot_cells=robot_cells, robot_poses=obs.poses,
                         geodesic=oracle, previous=assignment, goal_reached=goal_reached.copy(), rng=planner_rng,
+                        robot_maps=tuple(mapper.robot_maps()) if per_robot else None,
                     )
                     self.step, self.occ, self.obs = step, occ, obs
                     assignment = yield ctx
@@ -281,6 +286,7 @@ class Episode:
 
                 waypoints = np.full((n, 2), np.nan)
                 look = np.zeros(n, dtype=bool)
+                own_maps = mapper.robot_maps(copy=False) if per_robot else None
                 for i in range(n):
                     if not assignment.has_goal()[i] or goal_reached[i]:
                         continue
@@ -288,7 +294,7 @@ class Episode:
                     goal_xy = geometry.cell_to_world(goal)
                     near_goal = np.hypot(*(goal_xy - obs.poses[i, :2])) < goal_reached_m
                     if not near_goal:
-                        waypoint, status = local.next_waypoint(occ, i, robot_cells[i], goal)
+                        waypoint, status = local.next_waypoint(occ if own_maps is None else own_maps[i], i, robot_cells[i], goal)
                         if status == "ok":
                             waypoints[i] = geometry.cell_to_world(waypoint)
                             continue
@@ -333,6 +339,7 @@ class Episode:
             sim.close()
 
         self.step, self.occ, self.obs = step, occ, obs
+        self.robot_maps = tuple(mapper.robot_maps()) if per_robot else None  # the end state, for a learner's bootstrap
         result = EpisodeResult(
             scene=scene.name,
             area_m2=round(truth_cells * cell_area, 2),

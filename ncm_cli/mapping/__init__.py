@@ -39,6 +39,15 @@ Per robot and step (all robots are processed together, fully vectorised):
 
 ``update`` returns a copy of the map by default, so a caller can keep snapshots; pass
 ``copy=False`` for live arrays that the next ``update`` overwrites.
+
+Per-robot maps (``Mapper(..., per_robot=True)``, off by default: ANS-DeCen asks for them):
+besides the fused map, every robot keeps its own map, fused by the same evidence rule from its
+own rays, hits and footprint only (``robot_maps``). A robot's map never sees another robot's
+depth; only the body filter above uses the shared poses (a robot recognises another robot in its
+image). The fused map's ``explored`` is exactly the union of the robots' ``explored``; its
+``occupied`` fuses all robots' evidence, so it differs from the robots' own verdicts only on
+cells that they saw differently (docs/ans.md measures how often). Without the flag nothing of
+this is allocated or computed.
 """
 
 from __future__ import annotations
@@ -50,8 +59,9 @@ from ncm_cli.types import GridGeometry, Observation, OccupancyMap, RobotSpec
 
 
 class Mapper:
-    def __init__(self, geometry: GridGeometry, robot: RobotSpec, cfg_mapping):
+    def __init__(self, geometry: GridGeometry, robot: RobotSpec, cfg_mapping, per_robot: bool = False):
         self.geometry = geometry
+        self.per_robot = bool(per_robot)
         self.robot = robot
         cam = robot.camera
         cfg = cfg_mapping
@@ -123,12 +133,25 @@ class Mapper:
         self.evidence = np.zeros((h, w), dtype=np.int8)
         self.n_robots = int(n_robots) if n_robots else 0
         self._by_robot = np.zeros((self.n_robots, h, w), dtype=bool)
+        if self.per_robot:
+            self._robot_evidence = np.zeros((self.n_robots, h, w), dtype=np.int8)
+            self._robot_occupied = np.zeros((self.n_robots, h, w), dtype=bool)
+            self._robot_hit_now = np.zeros(self.n_robots * h * w, dtype=bool)
         self.updates = 0
 
     @property
     def map(self) -> OccupancyMap:
         """The live map (arrays change on the next ``update``)."""
         return OccupancyMap(self.geometry, self.explored, self.occupied)
+
+    def robot_maps(self, copy: bool = True) -> list[OccupancyMap]:
+        """Each robot's own map (``per_robot=True`` only): its ``explored`` is ``explored_by_robot[i]``.
+        ``copy=False``: live arrays that the next ``update`` overwrites."""
+        if not self.per_robot:
+            raise RuntimeError("per-robot maps were not asked for: build the Mapper with per_robot=True")
+        pick = (lambda a: a.copy()) if copy else (lambda a: a)
+        return [OccupancyMap(self.geometry, pick(self._by_robot[i]), pick(self._robot_occupied[i]))
+                for i in range(self.n_robots)]
 
     @property
     def explored_by_robot(self) -> np.ndarray:
@@ -185,10 +208,32 @@ class Mapper:
         by[hit_robot, hit_idx] = True
         by[free_robot, free_idx] = True
         by[fp_robot, fp_idx] = True
+        if self.per_robot:
+            self._update_robot_maps(hit_idx, hit_robot, free_idx, free_robot, fp_idx, fp_robot)
         self.updates += 1
         if copy:
             return OccupancyMap(self.geometry, self.explored.copy(), self.occupied.copy())
         return self.map
+
+    def _update_robot_maps(self, hit_idx, hit_robot, free_idx, free_robot, fp_idx, fp_robot) -> None:
+        """The fused rule of ``update`` on each robot's own evidence: indices into the stacked
+        (N, H, W) arrays, so that a robot's hits only shield its own misses."""
+        hw = self._hw
+        hits = hit_robot * hw + hit_idx
+        free = free_robot * hw + free_idx
+        feet = fp_robot * hw + fp_idx
+        ev = self._robot_evidence.reshape(-1)
+        hit_now = self._robot_hit_now
+        hit_now[hits] = True
+        miss = free[~hit_now[free]]
+        ev[hits] = np.minimum(ev[hits].astype(np.int16) + self.hit_ev, self.max_ev).astype(np.int8)
+        ev[miss] = np.maximum(ev[miss].astype(np.int16) - self.miss_ev, 0).astype(np.int8)
+        feet_free = feet[~hit_now[feet]]
+        ev[feet_free] = 0
+        hit_now[hits] = False
+        occ = self._robot_occupied.reshape(-1)
+        for idx in (hits, miss, feet_free):
+            occ[idx] = ev[idx] > 0
 
     def _cells_flat(self, x: np.ndarray, y: np.ndarray, *extra: np.ndarray):
         """World points -> flat cell indices of those inside the map (and the matching extras)."""

@@ -11,7 +11,10 @@ processes on the CPU):
 
 - ``ncm_network``: graph tensors -> mGNN -> Sinkhorn -> assignment, distances already computed;
 - ``ncm_total``: a fresh geodesic oracle (no cached fields) + the whole ``plan()``;
-- ``coscan``: the same fresh oracle + CoScan's ``plan()``, for comparison.
+- ``coscan``: the same fresh oracle + CoScan's ``plan()``, for comparison;
+- ``ans_cen`` / ``ans_decen``: the paper's learned baselines' whole ``plan()`` (input planes, the
+  CNN, the goal projection; ANS-DeCen on one copy of the map per robot), which needs no geodesic
+  field (``ncm_cli/ans/bench.py``).
 
 ``plan_ms`` is wall time, ``plan_cpu_ms`` this process's CPU time (what the wall time would be
 on cores nobody else uses).
@@ -202,8 +205,12 @@ def bench_planner(pcfg: DictConfig, arch: Arch | None = None) -> NeuralCoMapping
     return NeuralCoMappingPlanner(pcfg, actor=actor)
 
 
-def time_case(cfg: DictConfig, planner: NeuralCoMappingPlanner, coscan, snapshot, repeats: int, seed: int) -> dict:
-    """{"plan_ms", "plan_cpu_ms", "snapshot"} of the three figures on one snapshot, run in turn."""
+def time_case(cfg: DictConfig, planner: NeuralCoMappingPlanner, coscan, snapshot, repeats: int, seed: int,
+              ans: dict | None = None) -> dict:
+    """{"plan_ms", "plan_cpu_ms", "snapshot"} of the figures on one snapshot, run in turn
+    (``ans``: ANS planners by name, ``ncm_cli.ans.bench.ans_planners``, timed beside them)."""
+    from ncm_cli.ans.bench import ans_context, ans_plan, warm_up
+
     occ, frontiers, robots, history = snapshot
     settings = GeodesicSettings.from_cfg(cfg.geodesic)
 
@@ -221,6 +228,10 @@ def time_case(cfg: DictConfig, planner: NeuralCoMappingPlanner, coscan, snapshot
         "ncm_total": lambda r: ncm_plan(snapshot_context(occ, frontiers, robots, settings, seed + r)),
         "coscan": lambda r: _coscan_plan(coscan, snapshot_context(occ, frontiers, robots, settings, seed + r)),
     }
+    if ans:
+        ans_ctx = ans_context(snapshot_context(occ, frontiers, robots, settings, seed))
+        warm_up(ans, ans_ctx)
+        runs.update({kind: (lambda r, p=p: ans_plan(p, ans_ctx)) for kind, p in ans.items()})
     wall: dict[str, list[float]] = {k: [] for k in runs}
     cpu: dict[str, list[float]] = {k: [] for k in runs}
     for r in range(max(1, repeats)):
@@ -249,8 +260,9 @@ def time_case(cfg: DictConfig, planner: NeuralCoMappingPlanner, coscan, snapshot
 
 
 def bench_plan(cfg: DictConfig) -> dict:
-    """{"plan_ms": {"ncm_network", "ncm_total", "coscan"}, "plan_cpu_ms": {...}, "snapshot": {...},
-    "large_map": the same three records on the large snapshot (when ``large_map.scene`` is set)}."""
+    """{"plan_ms": {"ncm_network", "ncm_total", "coscan", "ans_cen", "ans_decen"}, "plan_cpu_ms": {...},
+    "snapshot": {...}, "large_map": the same records on the large snapshot (when ``large_map.scene`` is set)}."""
+    from ncm_cli.ans.bench import ans_planners
     from ncm_cli.config import compose
     from ncm_cli.planners import make_planner
 
@@ -268,14 +280,15 @@ def bench_plan(cfg: DictConfig) -> dict:
         cfg, str(bench.scene), int(bench.robots), int(bench.frontiers), int(bench.history_cycles), seed,
         float(bench.explore_radius_m),
     )
-    out = time_case(cfg, planner, coscan, snapshot, repeats[0], seed)
+    ans = ans_planners(cfg, int(bench.robots))
+    out = time_case(cfg, planner, coscan, snapshot, repeats[0], seed, ans)
     out["snapshot"] = {"scene": str(bench.scene), **out["snapshot"], "torch_threads": torch.get_num_threads()}
     if large is not None:
         snapshot = grown_snapshot(
             cfg, str(large.scene), int(bench.robots), int(large.frontiers), float(large.explored_frac),
             int(large.history_cycles), seed, float(bench.explore_radius_m),
         )
-        out["large_map"] = time_case(cfg, planner, coscan, snapshot, repeats[1], seed)
+        out["large_map"] = time_case(cfg, planner, coscan, snapshot, repeats[1], seed, ans)
         out["large_map"]["snapshot"] = {"scene": str(large.scene), **out["large_map"]["snapshot"]}
     return out
 

@@ -28,12 +28,18 @@ class PlanningContext:
     previous: Assignment  # the goals in force until now (may be Assignment.none)
     goal_reached: np.ndarray  # (N,) bool: robot i reached (or gave up on) its goal since the last plan
     rng: np.random.Generator  # the planner's own stream, seeded per episode
+    # Each robot's own map (from its own depth images only), only for planners whose class sets
+    # ``per_robot_maps = True`` (ANS-DeCen); None otherwise, and the loop keeps no such maps.
+    robot_maps: tuple[OccupancyMap, ...] | None = None
 
 
 class GlobalPlanner(ABC):
     """Assign frontier goals to robots."""
 
     name: str = "planner"
+    # True: the episode loop also keeps one map per robot, hands them in ``ctx.robot_maps`` and
+    # drives each robot's local planner on its own map (a decentralised team shares no map).
+    per_robot_maps: bool = False
 
     def __init__(self, cfg: DictConfig):
         self.cfg = cfg  # the composed `planner` config group

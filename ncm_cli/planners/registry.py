@@ -32,6 +32,18 @@ def _ncm(cfg_planner: DictConfig) -> GlobalPlanner:  # imports torch only when t
     return NeuralCoMappingPlanner(cfg_planner)
 
 
+def _ans_cen(cfg_planner: DictConfig) -> GlobalPlanner:  # torch, as for _ncm
+    from ncm_cli.ans.planner import ANSCenPlanner
+
+    return ANSCenPlanner(cfg_planner)
+
+
+def _ans_decen(cfg_planner: DictConfig) -> GlobalPlanner:
+    from ncm_cli.ans.planner import ANSDeCenPlanner
+
+    return ANSDeCenPlanner(cfg_planner)
+
+
 ENTRY_POINT_GROUP = "ncm.planners"
 
 
@@ -86,6 +98,8 @@ PLANNERS: dict[str, type[GlobalPlanner]] = {
     "mtsp": MTSPPlanner,
     "coscan": CoScanPlanner,
     "ncm": _ncm,
+    "ans_cen": _ans_cen,
+    "ans_decen": _ans_decen,
     "custom": _custom,
 }
 

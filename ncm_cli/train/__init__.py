@@ -1,5 +1,6 @@
-"""PPO training of the NeuralCoMapping planner (``ncm train``).
+"""PPO training of the learned planners (``ncm train``): NeuralCoMapping, ANS-Cen, ANS-DeCen.
 
+- ``policy``: what the trainer needs of a learned planner (the interface all three implement).
 - ``rollout``: whole episodes in worker processes, the planner sampling and recording.
 - ``critic``: the privileged map CNN (sees ground truth; the actor never does).
 - ``ppo``: GAE + the clipped PPO update.

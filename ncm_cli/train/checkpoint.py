@@ -1,7 +1,10 @@
 """Training checkpoints: everything needed to continue a run exactly where it stopped.
 
-``checkpoint.pt`` (format ``ncm-train``): actor (arch + weights, the part the planner loads),
-critic, optimiser, numpy and torch RNG states, counters and the composed config as YAML.
+``checkpoint.pt`` (format ``ncm-train``): the policy's model payload (arch + actor weights, the
+part the planner loads; an ANS policy adds ``policy``), the privileged critic (empty for a
+policy with its own critic head), optimiser, numpy and torch RNG states, counters and the
+composed config as YAML. The functions take a policy (``ncm_cli.train.policy``) or a bare
+NeuralCoMapping ``Actor``.
 Written atomically (temporary file + os.replace) beside ``model.pt``, the actor alone.
 """
 
@@ -15,19 +18,10 @@ import torch
 from omegaconf import DictConfig, OmegaConf, open_dict
 
 from ncm_cli.errors import NcmError, first_line
-from ncm_cli.ncm.io import (
-    CHECKPOINT_FILE,
-    FORMAT_VERSION,
-    MODEL_FILE,
-    TRAIN_FORMAT,
-    atomic_torch_save,
-    cpu_state,
-    load_actor_state,
-    read_payload,
-    save_model,
-)
-from ncm_cli.ncm.model import Actor, Arch
+from ncm_cli.ncm.io import CHECKPOINT_FILE, MODEL_FILE, TRAIN_FORMAT, atomic_torch_save, cpu_state, read_payload
+from ncm_cli.ncm.model import Actor
 from ncm_cli.train.critic import Critic
+from ncm_cli.train.policy import as_policy
 
 
 def _on_cpu(value):
@@ -53,25 +47,23 @@ def stored_config(cfg: DictConfig, actor: Actor) -> DictConfig:
     return cfg
 
 
-def save_checkpoint(run_dir: Path, actor: Actor, critic: Critic, optimizer: torch.optim.Optimizer,
+def save_checkpoint(run_dir: Path, actor, critic: Critic | None, optimizer: torch.optim.Optimizer,
                     rng: np.random.Generator, counters: dict, cfg: DictConfig) -> Path:
     path = Path(run_dir) / CHECKPOINT_FILE
+    policy = as_policy(actor)
     # CPU tensors whatever train.device was: a checkpoint loads on any machine.
     payload = {
+        **policy.payload(),  # format, version, arch, actor (+ sinkhorn_iters / policy)
         "format": TRAIN_FORMAT,
-        "version": FORMAT_VERSION,
-        "arch": actor.arch.to_dict(),
-        "sinkhorn_iters": actor.sinkhorn_iters,
-        "actor": cpu_state(actor),
-        "critic": cpu_state(critic),
+        "critic": cpu_state(critic) if critic is not None else {},
         "optimizer": _on_cpu(optimizer.state_dict()),
         "rng_numpy": rng.bit_generator.state,
         "rng_torch": torch.get_rng_state(),
         "counters": dict(counters),
-        "config": OmegaConf.to_yaml(stored_config(cfg, actor), resolve=True),
+        "config": OmegaConf.to_yaml(stored_config(cfg, policy.module), resolve=True),
     }
     atomic_torch_save(payload, path)
-    save_model(actor, Path(run_dir) / MODEL_FILE)
+    policy.save_model(Path(run_dir) / MODEL_FILE)
     return path
 
 
@@ -111,18 +103,14 @@ def load_init_critic(payload: dict, path: Path, critic: Critic) -> None:
         raise NcmError(f"train.init={path}: its critic does not fit the train.critic_* settings: {first_line(exc)}") from None
 
 
-def restore(payload: dict, path: Path, actor: Actor, critic: Critic, optimizer: torch.optim.Optimizer,
+def restore(payload: dict, path: Path, actor, critic: Critic | None, optimizer: torch.optim.Optimizer,
             rng: np.random.Generator) -> dict:
-    """Load the states into the given objects; the counters."""
+    """Load the states into the given objects (``actor``: a policy or a NeuralCoMapping ``Actor``;
+    ``critic`` None for a policy with its own); the counters."""
+    as_policy(actor).load_state(payload, path)
     try:
-        saved = Arch.from_dict(payload["arch"])
-    except (TypeError, KeyError, ValueError):
-        raise NcmError(f"checkpoint {path} has an incompatible architecture record") from None
-    if saved != actor.arch:
-        raise NcmError(f"checkpoint {path} does not match its own config's architecture")
-    load_actor_state(actor, payload["actor"], path)
-    try:
-        critic.load_state_dict(payload["critic"])
+        if critic is not None:
+            critic.load_state_dict(payload["critic"])
         # The saved state carries the old run's hyper-parameters; the optimizer was built from the
         # config, the source of parameters, so a resume with e.g. `train.lr_actor=...` keeps them.
         configured = [{key: group[key] for key in ("lr", "eps")} for group in optimizer.param_groups]

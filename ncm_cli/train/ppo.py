@@ -1,11 +1,13 @@
 """PPO (clipped surrogate, CleanRL style), one decision per planning cycle.
 
-The actor is the mGNN + Sinkhorn policy (joint log-prob = sum over robots of the log-prob of
-each robot's sampled frontier node), the critic the privileged map CNN. Reading order:
+The policy (``ncm_cli.train.policy``) is NeuralCoMapping's mGNN + Sinkhorn actor (joint log-prob =
+sum over robots of the log-prob of each robot's sampled frontier node), valued by the privileged
+map critic, or an ANS network, which values its decisions with its own critic head (``critic``
+None here). The functions take a bare NeuralCoMapping ``Actor`` for the policy too. Reading order:
 ``RolloutBatch.from_episodes`` (values + GAE per episode) -> ``ppo_update`` (epochs x
 mini-batches of the clipped losses in ``ppo_losses``).
 
-Graphs differ in size, so a mini-batch is evaluated in chunks of similar-sized graphs padded
+Decisions differ in size (graphs), so a mini-batch is evaluated in chunks of similar-sized ones padded
 together (``chunk_elements`` bounds the padded size of one chunk); the chunks' gradients add
 up to the mini-batch gradient exactly, since every loss term is a sum over decisions divided by
 the mini-batch size.
@@ -26,9 +28,9 @@ import torch
 from omegaconf import DictConfig
 
 from ncm_cli.errors import NcmError
-from ncm_cli.ncm.graph import GraphInput, collate
-from ncm_cli.ncm.model import Actor
+from ncm_cli.ncm.graph import GraphInput
 from ncm_cli.train.critic import Critic
+from ncm_cli.train.policy import as_policy
 from ncm_cli.train.rollout import EpisodeRollout
 
 
@@ -82,15 +84,16 @@ def learner_device(name: str) -> str:
     return name
 
 
-def move_learner(actor: Actor, critic: Critic, optimizer: torch.optim.Optimizer, device: str) -> None:
-    """Actor, critic and the optimiser's state onto ``device``. Between the CPU and a GPU,
-    ``Module.to`` keeps the parameter objects, so the optimiser (and the actor's cached weight
-    terms) still hold them; its state is moved by hand, except Adam's step counts, which torch
-    keeps on the CPU unless the optimiser is capturable or fused."""
-    held = [p for module in (actor, critic) for p in module.parameters()]
-    actor.to(device)
-    critic.to(device)
-    if any(a is not b for a, b in zip(held, (p for module in (actor, critic) for p in module.parameters()))):
+def move_learner(actor: torch.nn.Module, critic: Critic | None, optimizer: torch.optim.Optimizer, device: str) -> None:
+    """Actor (the policy's module), critic (if any) and the optimiser's state onto ``device``.
+    Between the CPU and a GPU, ``Module.to`` keeps the parameter objects, so the optimiser (and
+    the actor's cached weight terms) still hold them; its state is moved by hand, except Adam's
+    step counts, which torch keeps on the CPU unless the optimiser is capturable or fused."""
+    modules = [m for m in (actor, critic) if m is not None]
+    held = [p for module in modules for p in module.parameters()]
+    for module in modules:
+        module.to(device)
+    if any(a is not b for a, b in zip(held, (p for module in modules for p in module.parameters()))):
         raise RuntimeError(f"moving the learner to {device} replaced its parameters; the optimiser would train stale ones")
     for state in optimizer.state.values():
         for key, value in state.items():
@@ -113,8 +116,7 @@ def gae(rewards: np.ndarray, values: np.ndarray, bootstrap: float, gamma: float,
 
 @dataclass
 class RolloutBatch:
-    graphs: list[GraphInput]
-    actions: list[np.ndarray]
+    records: list  # the policy's decision records (NeuralCoMapping: graph + action)
     log_probs: torch.Tensor  # (n,) old joint log-probs
     maps: torch.Tensor  # (n, C, S, S) uint8
     scalars: torch.Tensor  # (n, F)
@@ -123,31 +125,34 @@ class RolloutBatch:
     returns: torch.Tensor
 
     def __len__(self) -> int:
-        return len(self.graphs)
+        return len(self.records)
 
     @staticmethod
-    def from_episodes(episodes: list[EpisodeRollout], critic: Critic, gamma: float, lam: float) -> "RolloutBatch":
-        graphs, actions, logps, maps, scalars, values, advs = [], [], [], [], [], [], []
+    def from_episodes(episodes: list[EpisodeRollout], critic: Critic | None, gamma: float, lam: float,
+                      policy=None) -> "RolloutBatch":
+        """``critic`` values the decisions, or ``policy`` does (one with its own critic; ``critic`` None)."""
+        records, logps, maps, scalars, values, advs = [], [], [], [], [], []
         with torch.no_grad():
             for ep in episodes:
                 if ep.decisions == 0:
                     continue
-                obs_maps = torch.from_numpy(np.concatenate([ep.maps, ep.final_map[None]]))
-                obs_scalars = torch.from_numpy(np.concatenate([ep.scalars, ep.final_scalars[None]]))
-                v = critic(obs_maps, obs_scalars).double().numpy()
+                if critic is None:
+                    v = policy.values([*ep.records, ep.final_record])
+                else:
+                    obs_maps = torch.from_numpy(np.concatenate([ep.maps, ep.final_map[None]]))
+                    obs_scalars = torch.from_numpy(np.concatenate([ep.scalars, ep.final_scalars[None]]))
+                    v = critic(obs_maps, obs_scalars).double().numpy()
                 bootstrap = 0.0 if ep.terminal else float(v[-1])
                 advs.append(gae(ep.rewards, v[:-1], bootstrap, gamma, lam))
                 values.append(v[:-1])
-                graphs += ep.graphs
-                actions += ep.actions
+                records += ep.records
                 logps.append(ep.log_probs)
                 maps.append(ep.maps)
                 scalars.append(ep.scalars)
         adv = np.concatenate(advs) if advs else np.zeros(0)
         val = np.concatenate(values) if values else np.zeros(0)
         return RolloutBatch(
-            graphs=graphs,
-            actions=actions,
+            records=records,
             log_probs=torch.from_numpy(np.concatenate(logps) if logps else np.zeros(0)).float(),
             maps=torch.from_numpy(np.concatenate(maps)) if maps else torch.zeros(0, dtype=torch.uint8),
             scalars=torch.from_numpy(np.concatenate(scalars)) if scalars else torch.zeros(0),
@@ -187,19 +192,20 @@ def padded_actions(actions: list[np.ndarray]) -> torch.Tensor:
     return torch.from_numpy(out)
 
 
-def ppo_losses(actor: Actor, critic: Critic, data: RolloutBatch, idx: np.ndarray, adv: torch.Tensor,
+def ppo_losses(actor, critic: Critic | None, data: RolloutBatch, idx: np.ndarray, adv: torch.Tensor,
                s: PPOSettings, denom: int) -> tuple[torch.Tensor, dict]:
     """Loss of the decisions ``idx`` (summed, divided by ``denom``) and their statistics (sums),
-    computed on the device the actor is on."""
-    device = actor.dustbin.device
-    batch = collate([data.graphs[i] for i in idx]).to(device)
-    new_logp, entropy = actor.evaluate(batch, padded_actions([data.actions[i] for i in idx]).to(device))
+    computed on the device the policy (``actor``: a policy or a NeuralCoMapping ``Actor``) is on."""
+    policy = as_policy(actor)
+    device = next(policy.module.parameters()).device
+    new_logp, entropy, value = policy.evaluate([data.records[i] for i in idx], device)
     t = torch.from_numpy(idx)
     adv = adv.to(device)
     logratio = new_logp - data.log_probs[t].to(device)
     ratio = logratio.exp()
     pg = torch.max(-adv * ratio, -adv * ratio.clamp(1.0 - s.clip, 1.0 + s.clip))
-    value = critic(data.maps[t].to(device), data.scalars[t].to(device))
+    if value is None:
+        value = critic(data.maps[t].to(device), data.scalars[t].to(device))
     ret = data.returns[t].to(device)
     v_loss = (value - ret) ** 2
     if s.clip_value:
@@ -226,7 +232,7 @@ def minibatch_advantages(data: RolloutBatch, mb: np.ndarray, s: PPOSettings) -> 
     return adv
 
 
-def clipped_objective(actor: Actor, critic: Critic, data: RolloutBatch, s: PPOSettings) -> float:
+def clipped_objective(actor, critic: Critic | None, data: RolloutBatch, s: PPOSettings) -> float:
     """The full-batch loss that PPO minimises (advantages normalised over the batch), no grad."""
     idx = np.arange(len(data))
     adv = minibatch_advantages(data, idx, s)
@@ -235,36 +241,40 @@ def clipped_objective(actor: Actor, critic: Critic, data: RolloutBatch, s: PPOSe
     return float(loss)
 
 
-def ppo_update(actor: Actor, critic: Critic, optimizer: torch.optim.Optimizer, data: RolloutBatch,
+def ppo_update(actor, critic: Critic | None, optimizer: torch.optim.Optimizer, data: RolloutBatch,
                s: PPOSettings, rng: np.random.Generator) -> dict:
-    """``epochs`` passes over ``minibatches`` shuffled mini-batches; the mean statistics."""
+    """``epochs`` passes over ``minibatches`` shuffled mini-batches; the mean statistics.
+    ``actor``: a policy or a NeuralCoMapping ``Actor``; ``critic`` None for a policy with its own."""
     n = len(data)
     if n == 0:
         return {}
-    heads = actor.arch.heads
-    costs = np.array([graph_cost(g, heads, actor.arch.edge_hidden) for g in data.graphs], dtype=np.int64)
+    policy = as_policy(actor)
+    module = policy.module
+    costs = np.array([policy.cost(r) for r in data.records], dtype=np.int64)
     params = [p for group in optimizer.param_groups for p in group["params"]]
     n_mb = max(1, min(s.minibatches, n))
-    move_learner(actor, critic, optimizer, s.device)
+    move_learner(module, critic, optimizer, s.device)
     try:
-        out = _epochs(actor, critic, optimizer, data, s, rng, costs, params, n_mb)
+        out = _epochs(policy, critic, optimizer, data, s, rng, costs, params, n_mb)
     finally:
-        move_learner(actor, critic, optimizer, "cpu")
-        actor.eval()
-        critic.eval()
+        move_learner(module, critic, optimizer, "cpu")
+        module.eval()
+        if critic is not None:
+            critic.eval()
     y = data.returns.numpy()
     var = float(np.var(y))
     out["explained_var"] = float(1.0 - np.var(y - data.values.numpy()) / var) if var > 0 else float("nan")
     return out
 
 
-def _epochs(actor, critic, optimizer, data, s, rng, costs, params, n_mb) -> dict:
+def _epochs(policy, critic, optimizer, data, s, rng, costs, params, n_mb) -> dict:
     n = len(data)
     totals: dict[str, float] = {}
     seen = 0
     grad_norms = []
-    actor.train()
-    critic.train()
+    policy.module.train()
+    if critic is not None:
+        critic.train()
     for _ in range(s.epochs):
         epoch_kl, epoch_n = 0.0, 0
         for mb in np.array_split(rng.permutation(n), n_mb):
@@ -273,7 +283,7 @@ def _epochs(actor, critic, optimizer, data, s, rng, costs, params, n_mb) -> dict
             optimizer.zero_grad(set_to_none=True)
             for chunk in chunks(mb, costs, s.chunk_elements):
                 adv = adv_mb[torch.tensor([position[int(i)] for i in chunk])]
-                loss, stats = ppo_losses(actor, critic, data, chunk, adv, s, len(mb))
+                loss, stats = ppo_losses(policy, critic, data, chunk, adv, s, len(mb))
                 loss.backward()
                 for key, value in stats.items():
                     totals[key] = totals.get(key, 0.0) + value

@@ -1,9 +1,10 @@
-"""Rollouts: whole episodes with ``run_episode``, the learned planner sampling and recording.
+"""Rollouts: whole episodes with the learned planner sampling and recording.
 
-A worker gets the current actor weights, runs one episode inside a ``training_session`` (so
-the ``planner=ncm`` that ``run_episode`` builds uses those weights, samples, and records each
-decision's graph, action and log-prob) and returns an ``EpisodeRollout``: per decision the
-critic's observation and the reward of the planning cycle it started,
+A worker gets the current policy weights and runs one episode with ``Policy.rollout``
+(``ncm_cli.train.policy``): inside its training session the planner the episode builds uses those
+weights, samples, and records each decision (NeuralCoMapping: graph, action and log-prob; ANS:
+input planes, raw action and log-prob). It returns an ``EpisodeRollout``: per decision the
+policy's record, the critic's observation and the reward of the planning cycle it started,
 
     r_k = reward_step * (steps in the cycle) + reward_area * (new ground-truth open m2 in it),
 
@@ -26,7 +27,6 @@ import torch
 from omegaconf import OmegaConf
 
 from ncm_cli.episode import cycle_rewards
-from ncm_cli.ncm.graph import GraphInput
 from ncm_cli.ncm.model import Actor, Arch
 from ncm_cli.train.critic import critic_obs
 
@@ -35,8 +35,7 @@ from ncm_cli.train.critic import critic_obs
 class EpisodeRollout:
     scene: str
     seed: int
-    graphs: list[GraphInput]
-    actions: list[np.ndarray]  # (Nr,) per decision, -1 = no goal
+    records: list  # the policy's decision records (NeuralCoMapping: graph + (Nr,) action, -1 = no goal)
     log_probs: np.ndarray  # (K,) float64, at sampling time
     maps: np.ndarray  # (K, C, S, S) uint8 critic maps at each decision
     scalars: np.ndarray  # (K, F) float32
@@ -46,10 +45,11 @@ class EpisodeRollout:
     terminal: bool  # the map was completed (no bootstrap)
     result: dict  # EpisodeResult.row()
     wall_s: float
+    final_record: object | None = None  # a policy with its own critic: the end state, for the bootstrap
 
     @property
     def decisions(self) -> int:
-        return len(self.graphs)
+        return len(self.records)
 
 
 class RolloutObserver:
@@ -126,17 +126,14 @@ def actor_for(payload: dict) -> Actor:
 
 def rollout_episode(cfg_container: dict, actor_payload: dict, scene: str, seed: int) -> EpisodeRollout:
     """One whole episode with the sampling policy (runs in a worker process or in-process)."""
-    from ncm_cli.episode import run_episode
-    from ncm_cli.ncm.planner import training_session
+    from ncm_cli.train.policy import policy_for_worker
 
     t0 = time.perf_counter()
     cfg = OmegaConf.create(cfg_container)
     tcfg = cfg.train
-    actor = actor_for(actor_payload)
+    policy = policy_for_worker(actor_payload)
     observer = RolloutObserver(int(tcfg.critic_size))
-    with training_session(actor) as session:
-        result = run_episode(cfg, scene, int(seed), observer)
-    decisions = session.decisions
+    result, decisions, final_record = policy.rollout(cfg, scene, int(seed), observer)
     if len(decisions) != len(observer.steps) or any(d.step != s for d, s in zip(decisions, observer.steps)):
         raise RuntimeError(
             f"planner decisions ({len(decisions)}) and the loop's on_plan calls ({len(observer.steps)}) disagree"
@@ -151,8 +148,7 @@ def rollout_episode(cfg_container: dict, actor_payload: dict, scene: str, seed: 
     return EpisodeRollout(
         scene=scene,
         seed=int(seed),
-        graphs=[d.graph for d in decisions],
-        actions=[d.action for d in decisions],
+        records=list(decisions),
         log_probs=np.array([d.log_prob for d in decisions], dtype=np.float64),
         maps=np.stack(observer.maps) if k else np.zeros((0, final_map.shape[0], size, size), np.uint8),
         scalars=np.stack(observer.scalars) if k else np.zeros((0, final_scalars.shape[0]), np.float32),
@@ -162,6 +158,7 @@ def rollout_episode(cfg_container: dict, actor_payload: dict, scene: str, seed: 
         terminal=result.done_reason == "complete",
         result=result.row(),
         wall_s=time.perf_counter() - t0,
+        final_record=final_record,
     )
 
 

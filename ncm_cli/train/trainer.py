@@ -27,14 +27,13 @@ from ncm_cli.episode import check_episode_config
 from ncm_cli.errors import NcmError, RunAborted
 from ncm_cli.experiments import plots, runio
 from ncm_cli.experiments.host import host_label, package_versions, utc_stamp
-from ncm_cli.ncm.io import CHECKPOINT_FILE, actor_from_payload, model_payload, read_payload, resolve_model_path
-from ncm_cli.ncm.model import Arch
-from ncm_cli.ncm.planner import actor_from_cfg
+from ncm_cli.ncm.io import CHECKPOINT_FILE, model_payload, read_payload, resolve_model_path
 from ncm_cli.train.checkpoint import checkpoint_config, load_init_critic, read_checkpoint, restore, save_checkpoint
 from ncm_cli.train.critic import Critic
 from ncm_cli.train.imitation import (
     WARMSTART_COLUMNS, WARMSTART_FILE, Buffer, check_warmstart, fit, labelled_episode, teacher_config,
 )
+from ncm_cli.train.policy import LEARNED, new_policy, policy_from_payload
 from ncm_cli.train.ppo import PPOSettings, RolloutBatch, ppo_update
 from ncm_cli.train.rollout import RolloutPool, default_workers, weights_as_bytes
 
@@ -61,12 +60,28 @@ def _root_has_train_group() -> bool:
 
 def train_overrides(user: list[str]) -> list[str]:
     """The overrides ``ncm train`` composes: the learned planner, the grid simulator and the train
-    group (``+train=default`` until the root config lists it) first, so that the user's own
-    choices win."""
+    group (``+train=default`` until the root config lists it) first, then the planner's own
+    ``train_defaults`` (conf/planner/ans_*.yaml: the ANS release's PPO settings) for the train.*
+    keys the user does not set, so that the user's own choices win."""
     user = list(user)
     given = {o.split("=", 1)[0].lstrip("+~") for o in user}
     base = ["planner=ncm", "sim=grid", "train=default" if _root_has_train_group() else "+train=default"]
-    return [o for o in base if o.split("=", 1)[0].lstrip("+") not in given] + user
+    base = [o for o in base if o.split("=", 1)[0].lstrip("+") not in given]
+    planner = next((o.split("=", 1)[1] for o in reversed(user) if o.lstrip("+").startswith("planner=")), "ncm")
+    own = [f"train.{k}={v}" for k, v in _planner_train_defaults(planner).items() if f"train.{k}" not in given]
+    return base + own + user
+
+
+def _planner_train_defaults(planner: str) -> dict:
+    """``train_defaults`` of conf/planner/<planner>.yaml (empty when it has none or no such file)."""
+    import yaml
+
+    from ncm_cli.config import config_dir
+
+    path = config_dir() / "planner" / f"{planner}.yaml"
+    if "," in planner or not path.is_file():
+        return {}
+    return dict((yaml.safe_load(path.read_text(encoding="utf-8")) or {}).get("train_defaults") or {})
 
 
 def check_training_scenes(spec: str, cfg: DictConfig) -> list[str]:
@@ -93,11 +108,14 @@ def check_training_scenes(spec: str, cfg: DictConfig) -> list[str]:
 def validate(cfg: DictConfig) -> None:
     if "train" not in cfg:
         raise NcmError("no `train` config group: compose with +train=default")
-    if cfg.planner.get("name") != "ncm":
-        raise NcmError(f"ncm train trains the learned planner: use planner=ncm (got planner={cfg.planner.get('name')})")
-    if str(cfg.planner.affinity) == "geodesic":
+    name = cfg.planner.get("name")
+    if name not in LEARNED:
+        raise NcmError(f"ncm train trains the learned planners: use planner={' / '.join(LEARNED)} (got planner={name})")
+    if name == "ncm" and str(cfg.planner.affinity) == "geodesic":
         raise NcmError("planner.affinity=geodesic has nothing to learn; train neural or correlation")
     t = cfg.train
+    if name != "ncm" and t.get("warmstart") is not None:
+        raise NcmError(f"train.warmstart labels mGNN graphs: it is for planner=ncm, not planner={name}")
     for key in ("episodes_per_update", "updates", "save_every", "epochs", "minibatches", "critic_size"):
         if int(t[key]) < 1:
             raise NcmError(f"train.{key} must be >= 1, got {t[key]}")
@@ -119,27 +137,28 @@ class Trainer:
         self.rng = np.random.default_rng(int(cfg.seed))
         init = resolve_model_path(self.t.init) if self.t.init is not None and resume_payload is None else None
         if init is not None:
-            pc = cfg.planner
             init_payload = read_payload(init)
-            self.actor = actor_from_payload(init_payload, init, Arch.from_cfg(pc), int(pc.sinkhorn_iters), float(pc.dustbin_init))
+            self.policy = policy_from_payload(init_payload, init, cfg)
         else:
-            self.actor = actor_from_cfg(cfg.planner)
+            self.policy = new_policy(cfg)
+        self.actor = self.policy.module  # what PPO trains (NeuralCoMapping: the mGNN actor)
         self.actor.eval()
-        self.critic = Critic.from_cfg(self.t)
-        if init is not None:
+        # A policy with its own critic head (ANS) is its own critic: no privileged one then.
+        self.critic = None if self.policy.own_critic else Critic.from_cfg(self.t)
+        if init is not None and self.critic is not None:
             load_init_critic(init_payload, init, self.critic)
+        groups = [{"params": list(self.actor.parameters()), "lr": float(self.t.lr_actor)}]
+        if self.critic is not None:
+            groups.append({"params": list(self.critic.parameters()), "lr": float(self.t.lr_critic)})
         self.optimizer = torch.optim.Adam(
-            [
-                {"params": list(self.actor.parameters()), "lr": float(self.t.lr_actor)},
-                {"params": list(self.critic.parameters()), "lr": float(self.t.lr_critic)},
-            ],
+            groups,
             eps=float(self.t.adam_eps),
             foreach=True,  # one kernel per step instead of one per parameter tensor
         )
         self.counters = {"update": 0, "env_steps": 0, "episodes": 0, "wall_s": 0.0}
         if resume_payload is not None:
             self.counters.update(
-                restore(resume_payload, self.run_dir / CHECKPOINT_FILE, self.actor, self.critic, self.optimizer, self.rng)
+                restore(resume_payload, self.run_dir / CHECKPOINT_FILE, self.policy, self.critic, self.optimizer, self.rng)
             )
         self.rows = self._load_metrics() if resume_payload is not None else []
         self.workers = int(self.t.workers) if self.t.workers is not None else default_workers()
@@ -194,7 +213,7 @@ class Trainer:
                     row = self._one_update(update, pool, cfg_container, progress, episodes_task)
                     progress.update(updates_task, advance=1, info=_short(row))
                     if update % int(self.t.save_every) == 0 or update == total:
-                        save_checkpoint(self.run_dir, self.actor, self.critic, self.optimizer, self.rng,
+                        save_checkpoint(self.run_dir, self.policy, self.critic, self.optimizer, self.rng,
                                         self.counters, self.cfg)
                         saved = update
                         plots.training_curve(self.run_dir, self.rows, self.cfg, progress.console)
@@ -295,7 +314,7 @@ class Trainer:
     def _one_update(self, update: int, pool: RolloutPool, cfg_container: dict, progress, episodes_task) -> dict:
         t0 = time.perf_counter()
         progress.reset(episodes_task, total=int(self.t.episodes_per_update))
-        payload = model_payload(self.actor)
+        payload = self.policy.payload()
 
         def done(ep):
             progress.update(episodes_task, advance=1, info=f"last: {ep.result['steps']} steps, cov {ep.result['coverage']:.2f}")
@@ -304,8 +323,8 @@ class Trainer:
         t1 = time.perf_counter()
         threads = self.t.learner_threads
         torch.set_num_threads(int(threads) if threads is not None else max(1, default_workers() // 2))
-        data = RolloutBatch.from_episodes(episodes, self.critic, self.settings.gamma, self.settings.gae_lambda)
-        stats = ppo_update(self.actor, self.critic, self.optimizer, data, self.settings, self.rng)
+        data = RolloutBatch.from_episodes(episodes, self.critic, self.settings.gamma, self.settings.gae_lambda, self.policy)
+        stats = ppo_update(self.policy, self.critic, self.optimizer, data, self.settings, self.rng)
         t2 = time.perf_counter()
         steps = int(sum(ep.result["steps"] for ep in episodes))
         self.counters["update"] = update
