@@ -140,7 +140,10 @@ def train_command(
     out: Optional[Path] = typer.Option(None, "--out", "-o"),
     cfg_only: bool = CFG_OPT,
 ) -> None:
-    """Train the NeuralCoMapping planner with PPO (`resume=<run dir>` continues a run)."""
+    """Train a learned planner with PPO: planner=ncm (the default), ans_cen or ans_decen.
+
+    `train.warmstart=coscan` imitates a teacher planner first (ncm only); `resume=<run dir>`
+    continues a run."""
     from ncm_cli.config import compose, to_yaml
     from ncm_cli.experiments.evaluate import split_sweep
     from ncm_cli.train import train_cli

@@ -1,5 +1,6 @@
-# `ncm train`: PPO for the NeuralCoMapping planner (ncm_cli/train/). The planner group must be
-# ncm (`planner.*` keys shape the model); robots, seed, sim, episode.* apply to the rollouts.
+# `ncm train`: PPO for a learned planner (ncm_cli/train/): planner=ncm (default), ans_cen or ans_decen
+# (`planner.*` keys shape the model; an ANS planner's `train_defaults` replace the PPO keys below
+# that the command line does not set); robots, seed, sim, episode.* apply to the rollouts.
 # Defaults are the paper's appendix A and the authors' code (method notes).
 scenes: procedural:small,middle,large:0-999   # training scene set (never ../shared/scenes: refused)
 workers: null                 # rollout processes; null: the CPU count
