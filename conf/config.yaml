@@ -11,6 +11,7 @@ defaults:
   - log: default
   - train: default
   - gym: default
+  - executor: process   # process | ray: where sweep episodes and training rollouts run
   - _self_
 
 # One scene (procedural:<bin>:<seed>, a ROS map YAML, or a mesh) ...
@@ -136,3 +137,9 @@ geodesic:              # FMM distances used by the global planners
   inflate_m: 0.2       # obstacles grown by this much before marching (robot radius + slack)
   margin_m: 1.0        # the field covers the explored area plus this margin
   downsample: 2        # coarse cells per side for global planning (1 = map resolution)
+
+# `ncm bench episode --robots N` (N other than bench.robots): a large team on the grid backend.
+bench_team:
+  scene: procedural:mp3d-large:9   # 595 m2 free: of mp3d-large seeds 0-39 the nearest to 630 m2 (`ncm scenes stats`)
+  steps: 150                       # fixed steps per run (the start cluster and the spread-out phase both count)
+  planners: [coscan, ncm]          # besides planner=..., each timed (plan_ms) and rated

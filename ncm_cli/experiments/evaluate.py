@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import hashlib
-import multiprocessing
 import re
 import shlex
+import tempfile
 from collections import defaultdict
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 
@@ -19,7 +18,7 @@ from rich.table import Table
 
 from ncm_cli.config import to_yaml
 from ncm_cli.errors import NcmError, RunAborted
-from ncm_cli.experiments import runio
+from ncm_cli.experiments import executors, runio
 from ncm_cli.experiments.host import environment_line, host_label
 from ncm_cli.planners.registry import planner_label
 
@@ -31,26 +30,38 @@ EPISODE_COLUMNS = [
 BIN_ORDER = ["small", "middle", "large", "mp3d-small", "mp3d-middle", "mp3d-large"]
 CURVES_DIR = "curves"  # <run dir>/curves/<scene>_<planner>_s<seed>.npy: coverage (0-1) after each step
 CURVE_KEY = "coverage_curve"  # the per-step curve travels from a worker beside its row, not in episodes.csv
+LOG_KEY = "episode_log"  # (path under the run dir, bytes) of the MCAP log, from a worker that cannot write the run dir
 
 
 def job_key(row: dict) -> tuple[str, str, int]:
     return str(row["scene_spec"]), str(row["planner"]), int(row["seed"])
 
 
-def _episode_job(cfg_container: dict, scene_spec: str, seed: int, run_dir: str | None) -> dict:
+def _episode_job(cfg_container: dict, scene_spec: str, seed: int, run_dir: str | None, local_files: bool = True) -> dict:
+    """One episode's row. ``local_files``: the worker shares this machine's disk and writes its
+    log into ``run_dir`` as the episode runs; otherwise (a Ray node may be another machine) it
+    logs to a file of its own and returns the bytes, for the driver to write."""
     from ncm_cli.episode import run_episode
     from ncm_cli.logs import episode_log_path, run_logged_episode
 
     cfg = OmegaConf.create(cfg_container)
-    if run_dir is not None and cfg.log.mcap:
+    log = None
+    if run_dir is not None and cfg.log.mcap and local_files:
         log_path = episode_log_path(Path(run_dir), scene_spec, planner_label(cfg.planner), seed)
         result = run_logged_episode(cfg, scene_spec, seed, log_path)
+    elif run_dir is not None and cfg.log.mcap:
+        with tempfile.TemporaryDirectory(prefix="ncm-episode-") as scratch:
+            log_path = episode_log_path(Path(scratch), scene_spec, planner_label(cfg.planner), seed)
+            result = run_logged_episode(cfg, scene_spec, seed, log_path)
+            log = (log_path.relative_to(scratch).as_posix(), log_path.read_bytes())
     else:
         result = run_episode(cfg, scene_spec, seed)
     row = result.row()
     row["scene_spec"] = scene_spec
     row["host"] = host_label()  # the worker's: a resumed run may span machines
     row[CURVE_KEY] = np.asarray(result.coverage_curve, dtype=np.float32)
+    if log is not None:
+        row[LOG_KEY] = log
     return row
 
 
@@ -139,58 +150,29 @@ def run_eval(configs: list[DictConfig], overrides: list[str], run_dir: Path | No
         for seed in seeds
         if (spec, label, seed) not in done
     ]
-    if not resuming:
-        runio.save_run_spec(run_dir, command, overrides, {"planners": labels})
-        runio.atomic_write_text(run_dir / "config.yaml", "\n---\n".join(to_yaml(c) for c in configs))
-    # One line per start and resume: a rerun on another machine or release can differ (host.py).
-    runio.append_text(run_dir / runio.ENVIRONMENT_FILE, environment_line(shlex.join(runio.COMMAND_LINE) or f"ncm {command}"))
-    total = len(jobs) + len(done)
-    console.print(
-        f"[bold]ncm {command}[/]: {len(scene_specs)} scene(s) x {len(seeds)} seed(s) x {len(configs)} planner(s) "
-        f"= {total} episodes ({len(done)} already done) -> {run_dir}"
-    )
-
-    def record(row: dict) -> None:
-        # The curve first: every row in episodes.csv then has its curve (but for rows of runs
-        # begun before curves were stored), and resume keeps both.
-        save_curve(run_dir, row, row.pop(CURVE_KEY))
-        rows.append(row)
-        runio.write_csv(episodes_csv, rows, EPISODE_COLUMNS)
-
-    hint = resume_hint or f"ncm {command} resume={run_dir}"
+    # Opened before anything is written: a missing Ray or an unreachable cluster is bad input
+    # that leaves no run directory behind.
+    executor = executors.open_executor(base.executor, min(int(base.jobs), len(jobs))) if jobs else None
     try:
-        with _progress(console) as progress:
-            task = progress.add_task("episodes", total=total, completed=len(done))
-            workers = min(int(base.jobs), max(1, len(jobs)))
-            if workers <= 1:
-                for cfg, spec, seed in jobs:
-                    progress.update(task, description=f"{planner_label(cfg.planner)} {Path(spec).name} s{seed}")
-                    record(_episode_job(OmegaConf.to_container(cfg, resolve=True), spec, seed, str(run_dir)))
-                    progress.advance(task)
-            else:
-                pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
-                try:
-                    pending = {
-                        pool.submit(_episode_job, OmegaConf.to_container(cfg, resolve=True), spec, seed, str(run_dir))
-                        for cfg, spec, seed in jobs
-                    }
-                    while pending:
-                        finished, pending = wait(pending, return_when=FIRST_COMPLETED)
-                        for future in finished:
-                            record(future.result())
-                            progress.advance(task)
-                except BaseException:
-                    runio.stop_pool(pool)
-                    raise
-                pool.shutdown(wait=True)
-    except KeyboardInterrupt:
-        console.print(f"interrupted: {len(rows)} episode(s) kept; resume with `{hint}`")
+        if not resuming:
+            runio.save_run_spec(run_dir, command, overrides, {"planners": labels})
+            runio.atomic_write_text(run_dir / "config.yaml", "\n---\n".join(to_yaml(c) for c in configs))
+        # One line per start and resume: a rerun on another machine or release can differ (host.py).
+        runio.append_text(run_dir / runio.ENVIRONMENT_FILE, environment_line(shlex.join(runio.COMMAND_LINE) or f"ncm {command}"))
+        total = len(jobs) + len(done)
+        on = f" on {executor.description}" if executor is not None and executor.description else ""
+        console.print(
+            f"[bold]ncm {command}[/]: {len(scene_specs)} scene(s) x {len(seeds)} seed(s) x {len(configs)} planner(s) "
+            f"= {total} episodes ({len(done)} already done){on} -> {run_dir}"
+        )
+        _run_jobs(executor, jobs, rows, run_dir, episodes_csv, total, len(done), console,
+                  resume_hint or f"ncm {command} resume={run_dir}")
+    except BaseException:
+        if executor is not None:
+            executor.close(now=True)  # drop queued episodes, end running ones: finished rows are on disk
         raise
-    except BrokenProcessPool:
-        raise RunAborted(
-            f"an episode worker process died (killed, or out of memory?); {len(rows)} episode(s) kept: "
-            f"resume with `{hint}`"
-        ) from None
+    if executor is not None:
+        executor.close()
 
     summary = summarise(rows)
     runio.write_json(run_dir / "summary.json", summary)
@@ -202,6 +184,46 @@ def run_eval(configs: list[DictConfig], overrides: list[str], run_dir: Path | No
     drawn = "".join(f", {path}" for _, path in figures)
     console.print(f"wrote {episodes_csv}, {run_dir / 'summary.md'}, {run_dir / 'summary.json'}{drawn}")
     return run_dir
+
+
+def _run_jobs(executor, jobs: list, rows: list[dict], run_dir: Path, episodes_csv: Path, total: int, done: int,
+              console: Console, hint: str) -> None:
+    """Run ``jobs`` [(cfg, scene spec, seed)] on ``executor``, appending each row to ``rows`` and
+    writing episodes.csv as each ends: an interrupted run keeps every finished episode."""
+
+    def record(row: dict) -> None:
+        # The log and the curve first: every row in episodes.csv then has both (but for rows of
+        # runs begun before curves were stored), and resume keeps them.
+        if LOG_KEY in row:
+            relative, data = row.pop(LOG_KEY)
+            runio.atomic_write(run_dir / relative, lambda handle: handle.write(data), binary=True)
+        save_curve(run_dir, row, row.pop(CURVE_KEY))
+        rows.append(row)
+        runio.write_csv(episodes_csv, rows, EPISODE_COLUMNS)
+
+    try:
+        with _progress(console) as progress:
+            task = progress.add_task("episodes", total=total, completed=done)
+            if not jobs:
+                return
+            # One container per config, shared by its jobs: Ray sends each config once.
+            containers = {id(cfg): OmegaConf.to_container(cfg, resolve=True) for cfg, _, _ in jobs}
+            args = [(containers[id(cfg)], spec, seed, str(run_dir), executor.local_files) for cfg, spec, seed in jobs]
+
+            def started(index: int) -> None:
+                cfg, spec, seed = jobs[index]
+                progress.update(task, description=f"{planner_label(cfg.planner)} {Path(spec).name} s{seed}")
+
+            for _, row in executor.imap_unordered(_episode_job, args, on_start=started):
+                record(row)
+                progress.advance(task)
+    except KeyboardInterrupt:
+        console.print(f"interrupted: {len(rows)} episode(s) kept; resume with `{hint}`")
+        raise
+    except BrokenProcessPool as exc:
+        died = (f"an episode's Ray worker was lost ({exc.what})" if isinstance(exc, executors.WorkerLost)
+                else "an episode worker process died (killed, or out of memory?)")
+        raise RunAborted(f"{died}; {len(rows)} episode(s) kept: resume with `{hint}`") from None
 
 
 def write_figures(run_dir: Path, rows: list[dict], cfg: DictConfig, console=None) -> list[tuple[str, Path]]:

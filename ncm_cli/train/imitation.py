@@ -38,6 +38,7 @@ import numpy as np
 import torch
 from omegaconf import DictConfig, OmegaConf
 
+from ncm_cli import stop
 from ncm_cli.errors import NcmError
 from ncm_cli.ncm.graph import GraphInput, build_graph, collate
 from ncm_cli.ncm.model import Actor
@@ -270,6 +271,7 @@ def fit(actor: Actor, critic: Critic, optimizer: torch.optim.Optimizer, buffer: 
     try:
         for _ in range(int(t.warmstart_epochs)):
             for mb in np.array_split(rng.permutation(n), max(1, -(-n // per_batch))):
+                stop.raise_if_requested()  # a SIGTERM swallowed inside torch still stops the fit
                 optimizer.zero_grad(set_to_none=True)
                 labelled = sum(int((buffer.labels[i] >= 0).sum()) for i in mb)
                 for chunk in chunks(mb, costs, int(t.chunk_elements)):

@@ -27,6 +27,7 @@ import numpy as np
 import torch
 from omegaconf import DictConfig
 
+from ncm_cli import stop
 from ncm_cli.errors import NcmError
 from ncm_cli.ncm.graph import GraphInput
 from ncm_cli.train.critic import Critic
@@ -280,6 +281,7 @@ def _epochs(policy, critic, optimizer, data, s, rng, costs, params, n_mb) -> dic
         for mb in np.array_split(rng.permutation(n), n_mb):
             adv_mb = minibatch_advantages(data, mb, s)
             position = {int(i): k for k, i in enumerate(mb)}
+            stop.raise_if_requested()  # a SIGTERM swallowed inside torch still stops the update
             optimizer.zero_grad(set_to_none=True)
             for chunk in chunks(mb, costs, s.chunk_elements):
                 adv = adv_mb[torch.tensor([position[int(i)] for i in chunk])]

@@ -16,10 +16,8 @@ coverage equals the loop's and the critic can see the ground truth.
 from __future__ import annotations
 
 import io
-import multiprocessing
 import os
 import time
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 
 import numpy as np
@@ -163,14 +161,18 @@ def rollout_episode(cfg_container: dict, actor_payload: dict, scene: str, seed: 
 
 
 class RolloutPool:
-    """``workers`` spawned processes (one thread each) kept for the whole run; 1 = in-process."""
+    """``workers`` episodes at once, kept for the whole run, on ``executor`` (``cfg.executor``;
+    None: processes): spawned processes or Ray tasks (ncm_cli/experiments/executors.py), one
+    thread each; 1 process = in-process."""
 
-    def __init__(self, workers: int):
+    def __init__(self, workers: int, executor=None):
+        from ncm_cli.experiments.executors import open_executor
+
         self.workers = max(1, int(workers))
+        settings = executor if executor is not None else {"name": "process"}
         self._pool = None
-        if self.workers > 1:
-            context = multiprocessing.get_context("spawn")
-            self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=context, initializer=_worker_init)
+        if self.workers > 1 or str(settings.get("name")) != "process":
+            self._pool = open_executor(settings, self.workers, initializer=_worker_init)
 
     def run(self, cfg_container: dict, actor_payload: dict, jobs: list[tuple[str, int]], on_done=None) -> list[EpisodeRollout]:
         """Episodes for ``jobs`` [(scene, seed)], in job order; ``on_done(rollout)`` as each ends."""
@@ -192,26 +194,17 @@ class RolloutPool:
             finally:
                 torch.set_num_threads(threads)
             return out
-        futures = {self._pool.submit(fn, *args): i for i, args in enumerate(arg_tuples)}
         results: list = [None] * len(arg_tuples)
-        pending = set(futures)
-        while pending:
-            done, pending = wait(pending, return_when=FIRST_COMPLETED)
-            for future in done:
-                results[futures[future]] = future.result()
-                if on_done is not None:
-                    on_done(results[futures[future]])
+        for index, result in self._pool.imap_unordered(fn, arg_tuples):
+            results[index] = result
+            if on_done is not None:
+                on_done(result)
         return results
 
     def close(self, now: bool = False) -> None:
         """Shut the workers down; ``now`` (an interrupt): end running episodes instead of waiting."""
         if self._pool is not None:
-            if now:
-                from ncm_cli.experiments.runio import stop_pool
-
-                stop_pool(self._pool)
-            else:
-                self._pool.shutdown(wait=True, cancel_futures=True)
+            self._pool.close(now=now)
             self._pool = None
 
 

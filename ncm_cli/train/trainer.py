@@ -195,7 +195,7 @@ class Trainer:
             console.print(f"nothing to do: {start} of {total} updates already done (raise train.updates)")
             return self.run_dir
         cfg_container = OmegaConf.to_container(self.cfg, resolve=True)
-        pool = RolloutPool(self.workers)
+        pool = RolloutPool(self.workers, self.cfg.get("executor"))  # absent from runs begun before it existed
         progress = Progress(
             TextColumn("[progress.description]{task.description}"), BarColumn(), MofNCompleteColumn(),
             TimeElapsedColumn(), TextColumn("eta"), TimeRemainingColumn(), TextColumn("{task.fields[info]}"),
