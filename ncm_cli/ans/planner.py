@@ -24,8 +24,7 @@ joint log-prob) to ``session.decisions``, which PPO re-evaluates.
 
 from __future__ import annotations
 
-import contextlib
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import torch
@@ -37,6 +36,7 @@ from ncm_cli.ans.obs import Trajectories, goal_cells, orientation_bins, robot_pl
 from ncm_cli.ans.projection import Reachability, check_projection, nearest_frontier, project_goal, uses_known_space
 from ncm_cli.errors import NcmError
 from ncm_cli.planners.base import GlobalPlanner, PlanningContext
+from ncm_cli.planners.training import SessionSlot
 from ncm_cli.types import Assignment, OccupancyMap
 
 
@@ -53,25 +53,12 @@ class Decision:
         return np.unpackbits(self.planes, axis=-1, count=self.size)
 
 
-@dataclass
-class TrainingSession:
-    net: ANSNet
-    decisions: list[Decision] = field(default_factory=list)
+_SESSIONS = SessionSlot()
 
 
-_SESSION: TrainingSession | None = None
-
-
-@contextlib.contextmanager
 def training_session(net: ANSNet):
     """ANS planners built inside the block use ``net``, sample, and record their decisions."""
-    global _SESSION
-    previous = _SESSION
-    _SESSION = TrainingSession(net)
-    try:
-        yield _SESSION
-    finally:
-        _SESSION = previous
+    return _SESSIONS.open(net)
 
 
 def new_arch(cfg_planner: DictConfig, mode: str, robots: int, cell_m: float) -> ANSArch:
@@ -105,10 +92,10 @@ class ANSPlanner(GlobalPlanner):
         threads = int(cfg.threads)
         if threads > 0 and torch.get_num_threads() != threads:
             torch.set_num_threads(threads)
-        self.session = _SESSION
+        self.session = _SESSIONS.current
         self.model_path = None
         if self.session is not None:
-            net, self.sample = self.session.net, True
+            net, self.sample = self.session.policy, True
         elif net is None:
             net, self.model_path = load_net(self.name, cfg.checkpoint)
         if net.arch.mode != self.mode:

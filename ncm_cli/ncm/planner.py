@@ -23,8 +23,7 @@ always samples, and appends a ``Decision`` (graph, action, log-prob) per plan to
 
 from __future__ import annotations
 
-import contextlib
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 import torch
@@ -36,6 +35,7 @@ from ncm_cli.ncm.graph import GraphInput, GraphSettings, History, build_graph, c
 from ncm_cli.ncm.io import load_actor, resolve_model_path
 from ncm_cli.ncm.model import Actor, Arch
 from ncm_cli.planners.base import PlanningContext
+from ncm_cli.planners.training import SessionSlot
 from ncm_cli.planners.classical import ClassicalPlanner
 
 
@@ -50,25 +50,12 @@ class Decision:
     log_prob: float
 
 
-@dataclass
-class TrainingSession:
-    actor: Actor
-    decisions: list[Decision] = field(default_factory=list)
+_SESSIONS = SessionSlot()
 
 
-_SESSION: TrainingSession | None = None
-
-
-@contextlib.contextmanager
 def training_session(actor: Actor):
     """Planners built inside the block use ``actor``, sample, and record their decisions."""
-    global _SESSION
-    previous = _SESSION
-    _SESSION = TrainingSession(actor)
-    try:
-        yield _SESSION
-    finally:
-        _SESSION = previous
+    return _SESSIONS.open(actor)
 
 
 def new_model_arch(cfg: DictConfig) -> Arch:
@@ -154,9 +141,9 @@ class NeuralCoMappingPlanner(ClassicalPlanner):
         threads = int(cfg.threads)
         if threads > 0 and torch.get_num_threads() != threads:
             torch.set_num_threads(threads)
-        self.session = _SESSION
+        self.session = _SESSIONS.current
         if self.session is not None:
-            self.actor = self.session.actor
+            self.actor = self.session.policy
             self.sample = True
         elif actor is not None:
             self.actor = actor
