@@ -387,13 +387,15 @@ def bench_sim_command(
 def bench_episode_command(
     overrides: Optional[List[str]] = OVERRIDES,
     steps: Optional[int] = typer.Option(None, "--steps", help="Steps per episode run."),
+    robots: Optional[int] = typer.Option(
+        None, "--robots", help="Team size; other than bench.robots: a large-team run on the grid (bench_team)."),
     as_json: bool = BENCH_JSON,
 ) -> None:
     """End-to-end robot-steps per second and global planning ms per planner."""
     from ncm_cli.experiments.bench import bench_episode_cli
 
     cfg = _compose(overrides)
-    bench_episode_cli(cfg, steps=steps, as_json=as_json)
+    bench_episode_cli(cfg, steps=steps, as_json=as_json, robots=robots)
 
 
 @bench_app.command("plan")

@@ -20,3 +20,6 @@ local_avoid_robots: true      # other robots within range block the field like o
 local_avoid_range_m: 1.5      # only robots this close matter (farther ones will have moved on)
 local_avoid_margin_m: 0.1     # another robot blocks a disk of its radius + this (then inflated like any obstacle)
 local_avoid_update_m: 0.1     # re-plan when a nearby robot moved this far since the field was built
+local_blocked_wait_min_robots: 20  # teams of at least this many robots wait behind teammates that plug
+                              # the path instead of giving the goal up (0: never). Smaller teams give up, as
+                              # before: their robots rarely block each other, and their episodes stay the same

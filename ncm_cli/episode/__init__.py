@@ -209,7 +209,7 @@ class Episode:
         # planner drives on its own map; the fused map stays the team's map for coverage and the end.
         per_robot = bool(getattr(planner, "per_robot_maps", False))
         mapper = Mapper(geometry, self.robot, cfg.mapping, per_robot=per_robot)
-        local = LocalPlanner(geometry, self.robot, cfg.planner)
+        local = LocalPlanner(geometry, self.robot, cfg.planner, team_size=n)
         controller = Controller(cfg.controller, self.robot.motion)
         geodesic_settings = GeodesicSettings.from_cfg(cfg.geodesic)
         mapper.reset()
@@ -297,6 +297,10 @@ class Episode:
                         waypoint, status = local.next_waypoint(occ if own_maps is None else own_maps[i], i, robot_cells[i], goal)
                         if status == "ok":
                             waypoints[i] = geometry.cell_to_world(waypoint)
+                            continue
+                        if status == "blocked":
+                            # Teammates plug the way (a large team's start cluster): the goal is
+                            # fine, and giving it up would hide it from the whole team. Wait.
                             continue
                         near_goal = status == "reached"
                         if not near_goal:  # unreachable on the fine map though the coarse oracle said yes

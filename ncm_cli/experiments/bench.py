@@ -2,7 +2,9 @@
 
 - ``bench sim``: simulator robot-steps per second per backend (random actions, depth included).
 - ``bench episode``: the whole loop (sim + mapping + planning) in robot-steps per second per
-  backend, and the global planning time of every classical planner.
+  backend, and the global planning time of every classical planner. ``--robots N`` (other than
+  ``bench.robots``): the loop with a team of N on the grid backend and a scene sized for it
+  (``bench_team``), as a ``robots_N`` record.
 
 Every result carries a ``host`` record (CPU, vector unit, cores, torch's kernel level): the same
 code has given figures a third apart here on different days, so a figure means little without it.
@@ -34,9 +36,11 @@ def bench_sim_cli(cfg: DictConfig, steps: int | None, as_json: bool) -> dict:
     return result
 
 
-def bench_episode_cli(cfg: DictConfig, steps: int | None, as_json: bool) -> dict:
+def bench_episode_cli(cfg: DictConfig, steps: int | None, as_json: bool, robots: int | None = None) -> dict:
     from ncm_cli.episode import run_episode
 
+    if robots is not None and int(robots) != int(cfg.bench.robots):
+        return bench_team_cli(cfg, int(robots), steps, as_json)
     steps = int(steps or cfg.bench.steps)
     scene = str(cfg.bench.episode_scene)
     base = with_values(cfg, robots=int(cfg.bench.robots), episode={"max_steps_base": steps, "max_steps_per_m2": 0})
@@ -69,6 +73,43 @@ def bench_episode_cli(cfg: DictConfig, steps: int | None, as_json: bool) -> dict
     return result
 
 
+def bench_team_cli(cfg: DictConfig, robots: int, steps: int | None, as_json: bool) -> dict:
+    """``bench episode --robots N``: the whole loop with a large team on the grid backend, on
+    a scene sized for it (``bench_team``), as ``{"robots_N": {...}}``."""
+    from ncm_cli.episode import run_episode
+    from ncm_cli.errors import NcmError
+
+    if robots < 1:
+        raise NcmError(f"--robots must be at least 1, got {robots}")
+    team = cfg.bench_team
+    steps = int(steps or team.steps)
+    scene = str(team.scene)
+    planners = [str(cfg.planner.name)] + [str(p) for p in team.planners if str(p) != str(cfg.planner.name)]
+    base = with_values(cfg, robots=robots, episode={"max_steps_base": steps, "max_steps_per_m2": 0})
+    runs = {}
+    with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                  console=Console(stderr=True)) as progress:
+        task = progress.add_task("bench episode", total=len(planners))
+        for planner in planners:
+            progress.update(task, description=f"{planner}, {robots} robots on grid")
+            run_cfg = with_group(with_group(base, "planner", planner), "sim", "grid")
+            runs[planner] = run_episode(run_cfg, scene, int(cfg.seed))
+            progress.advance(task)
+    rate = {p: r.steps * r.robots / r.loop_s for p, r in runs.items()}
+    record = {
+        "robot_steps_per_s": rate[planners[0]],
+        "robot_steps_per_s_by_planner": rate,
+        "plan_ms": {p: r.plan_ms_mean for p, r in runs.items()},
+        "coverage": {p: r.coverage for p, r in runs.items()},
+        "steps": {p: r.steps for p, r in runs.items()},
+        "scene": scene,
+        "area_m2": runs[planners[0]].area_m2,
+    }
+    result = {f"robots_{robots}": record}
+    _emit(result, as_json, f"ncm bench episode: {scene}, {robots} robots, {steps} steps, grid backend")
+    return result
+
+
 def _emit(result: dict, as_json: bool, title: str) -> None:
     result = {**result, "host": host_record()}
     if as_json:
@@ -79,5 +120,7 @@ def _emit(result: dict, as_json: bool, title: str) -> None:
     table.add_column("value", justify="right")
     for group, values in result.items():
         for key, value in values.items():
-            table.add_row(f"{group}.{key}", f"{value:.3f}" if isinstance(value, float) else str(value))
+            for name, v in (value.items() if isinstance(value, dict) else [(None, value)]):
+                label = f"{group}.{key}" if name is None else f"{group}.{key}.{name}"
+                table.add_row(label, f"{v:.3f}" if isinstance(v, float) else str(v))
     Console().print(table)

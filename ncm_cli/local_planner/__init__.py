@@ -21,7 +21,10 @@
   margin + ``local_replan_near_m`` (+ 1 cell, as the path is checked every other cell) of the
   robot's remaining path; an unreachable goal is retried every
   ``local_unreachable_retry_steps`` calls if the map changed. ``replans`` counts why fields
-  were rebuilt, ``fields_computed`` the FMM runs.
+  were rebuilt, ``fields_computed`` the FMM runs. A field whose robot is cut off from the goal
+  (an 8-connected labelling is much cheaper than the march) is not marched at all, and when
+  the cut-off region does not reach the window's edge the window growth jumps to the whole
+  map at once (``fields_skipped``): in a large team's start cluster nine fields in ten are such.
 - Tight doors: when the goal is unreachable with the full margin, the planner tries again with
   robot radius + ``local_inflate_tight_extra_m`` (the global planner's coarse grid keeps narrow
   gaps open, so its goals may lie behind a door only just wider than the robot). Re-plans for
@@ -38,7 +41,8 @@
   leave only ends in endless bumping.
 
 Statuses: ``"ok"`` (follow the waypoint), ``"reached"`` (within ``local_goal_radius_m``),
-``"unreachable"`` (no traversable path on the whole map, or robots plug it).
+``"unreachable"`` (no traversable path on the whole map, or robots plug it), and for teams of
+at least ``local_blocked_wait_min_robots`` ``"blocked"``: robots plug a path the map has.
 """
 
 from __future__ import annotations
@@ -61,6 +65,7 @@ except ImportError:  # pragma: no cover - exercised where numba is absent
 OK = "ok"
 REACHED = "reached"
 UNREACHABLE = "unreachable"
+BLOCKED = "blocked"  # unreachable only because other robots plug the way (large teams only)
 
 _HALF_DIAGONAL = 0.5 * 2**0.5  # cells
 
@@ -109,11 +114,17 @@ class _Field:
     taken: bool = False  # the goal is occupied by another robot: the sources ring it
     reachable: bool = True
     calls_since: int = 0
+    sealed: bool = False  # unreachable for the robot in this window and in every larger one
+    blocked: bool | None = None  # unreachable, but reachable with no robots in the way (None: not asked)
 
 
 class LocalPlanner:
-    def __init__(self, geometry: GridGeometry, robot: RobotSpec, cfg_planner):
+    def __init__(self, geometry: GridGeometry, robot: RobotSpec, cfg_planner, team_size: int | None = None):
         cfg = cfg_planner
+        # Large teams only (small ones keep the plain "unreachable"): tell a goal that teammates
+        # plug the way to from one the map cuts off, so the caller can wait instead of giving up.
+        min_team = int(cfg.get("local_blocked_wait_min_robots", 0))
+        self.detect_blocked = min_team > 0 and team_size is not None and int(team_size) >= min_team
         self.geometry = geometry
         res = geometry.resolution
         self.inflate = float(robot.radius + float(cfg.local_inflate_extra_m)) / res  # cells
@@ -147,6 +158,7 @@ class LocalPlanner:
         self._fields: dict[int, _Field] = {}
         self._last_cell: dict[int, np.ndarray] = {}
         self.fields_computed = 0  # FMM runs (a re-plan may take several: window growth, fallbacks)
+        self.fields_skipped = 0  # fields proven unreachable for the robot without a march
         self.calls = 0
         self.replans: dict[str, int] = {}  # why fields were rebuilt, for profiling
 
@@ -192,7 +204,7 @@ class LocalPlanner:
             self.replans[reason] = self.replans.get(reason, 0) + 1
         self._fields[key] = field
         if not field.reachable:
-            return robot.copy(), UNREACHABLE
+            return robot.copy(), BLOCKED if self._blocked(occ, field, robot, goal) else UNREACHABLE
         if field.taken:
             start = self._start_cell(field, robot)
             if start is not None and field.value.flat[start] == 0.0:
@@ -217,6 +229,15 @@ class LocalPlanner:
             return np.zeros((0, 2), dtype=np.int64)
         flat = self._chase(field, start, max_cells or field.value.size)
         return self._to_map(field, flat)
+
+    def _blocked(self, occ: OccupancyMap, field: _Field, robot, goal) -> bool:
+        """Whether an unreachable field is only unreachable because of the robots it avoids
+        (asked once per field, and only with ``detect_blocked``)."""
+        if not self.detect_blocked or not field.robots:
+            return False
+        if field.blocked is None:
+            field.blocked = bool(self._plan(occ, robot, goal, self.margin, {}).reachable)
+        return field.blocked
 
     # -------------------------------------------------------------- planning
     def _windows(self, robot, goal, margin):
@@ -271,9 +292,15 @@ class LocalPlanner:
                     field.reachable = False
                 return field
             margin *= 2
+            if field.sealed:
+                # Every larger window holds the same cut-off region: the loop would end on the
+                # whole map, unreachable, with the margin that first covers it.
+                while self._windows(robot, goal, margin)[0] != (0, h, 0, w):
+                    margin *= 2
+                return self._unreachable_field(occ, goal, (0, h, 0, w), (0, h, 0, w), margin, near, inflate,
+                                               field.taken, occ.occupied.copy())
 
     def _compute(self, occ: OccupancyMap, robot, goal, margin, near: dict, inflate: float) -> _Field:
-        self.fields_computed += 1
         window, outer = self._windows(robot, goal, margin)
         o0, o1, p0, p1 = outer
         occupied = occ.occupied[o0:o1, p0:p1].copy()
@@ -293,7 +320,7 @@ class LocalPlanner:
         traversable = clearance > inflate
         gr, gc = int(goal[0]) - r0, int(goal[1]) - c0
         sources = np.zeros(traversable.shape, dtype=bool)
-        taken = any(np.hypot(*(c - goal)) <= self._body_reach for c in near.values())
+        taken = bool(near) and bool((np.hypot(*(np.stack(list(near.values())) - goal).T) <= self._body_reach).any())
         if taken:
             # Another robot stands on the goal: get as close as it lets us (a ring around it).
             rr, cc = np.ogrid[0 : r1 - r0, 0 : c1 - c0]
@@ -306,6 +333,15 @@ class LocalPlanner:
             patch = self._goal_disk[a0 - gr + k : a1 - gr + k, b0 - gc + k : b1 - gc + k]
             traversable[a0:a1, b0:b1] |= patch & (clearance[a0:a1, b0:b1] > 0)
             sources[gr, gc] = True
+        connects, sealed = self._start_may_connect(traversable | sources, sources, robot, window, inflate)
+        if not connects:
+            # The robot's start region is cut off from the goal inside this window (in a crowd,
+            # by the other robots' bodies): the FMM field could only come out unreachable for
+            # this robot, and such a field's values are never read. Skip the march.
+            field = self._unreachable_field(occ, goal, window, outer, margin, near, inflate, taken, occupied)
+            field.sealed = sealed
+            return field
+        self.fields_computed += 1
         if self.resistance:
             speed = self.eps + np.minimum(self.tau, clearance) * self.lam
             value = fmm_travel_time(traversable, sources, speed)
@@ -318,6 +354,49 @@ class LocalPlanner:
         )
         field.reachable = bool(sources.any() and np.isfinite(value).sum() > sources.sum())
         return field
+
+    def _unreachable_field(self, occ, goal, window, outer, margin, near, inflate, taken, occupied) -> _Field:
+        """A field known to be unreachable for its robot, built without a march: such a field is
+        only asked whether it is reachable, its window, its occupancy, robots and margin."""
+        self.fields_skipped += 1
+        shape = (window[1] - window[0], window[3] - window[2])
+        inf = np.broadcast_to(np.float64(np.inf), shape)
+        field = _Field(
+            goal=(int(goal[0]), int(goal[1])), window=window, outer=outer, occupied=occupied,
+            value=inf, nxt=np.broadcast_to(np.int64(-1), (shape[0] * shape[1],)), clearance=inf,
+            margin=int(margin), robots={kk: vv.copy() for kk, vv in near.items()}, inflate=inflate, taken=taken,
+        )
+        field.reachable = False
+        return field
+
+    def _start_may_connect(self, free: np.ndarray, sources: np.ndarray, robot, window, inflate: float):
+        """(connects, sealed). connects: some cell that ``_start_cell`` could pick (within
+        ceil(inflate) + 2 cells of the robot) is 8-connected to a source through ``free``. The
+        FMM only reaches cells connected to a source (4-connected, a subset), so False proves the
+        field gives this robot no start cell. sealed (with connects False): those cells' regions
+        do not touch a window edge inside the map, so a larger window (whose traversable cells
+        agree on this one: clearance is exact out to ``reach``) cannot connect them either."""
+        h, w = free.shape
+        k = int(np.ceil(inflate)) + 2
+        lr, lc = int(robot[0]) - window[0], int(robot[1]) - window[2]
+        a0, a1, b0, b1 = max(0, lr - k), min(h, lr + k + 1), max(0, lc - k), min(w, lc + k + 1)
+        if not sources.any():
+            return False, False
+        labels, _ = ndimage.label(free, structure=np.ones((3, 3), dtype=bool))
+        ids = np.unique(labels[sources])
+        ids = ids[ids > 0]
+        patch = labels[a0:a1, b0:b1]
+        if np.isin(patch, ids).any():
+            return True, False
+        map_h, map_w = self.geometry.shape
+        inner = [(window[0] > 0, labels[0, :]), (window[1] < map_h, labels[-1, :]),
+                 (window[2] > 0, labels[:, 0]), (window[3] < map_w, labels[:, -1])]
+        clipped = ((a0 == 0 and window[0] > 0) or (a1 == h and window[1] < map_h)
+                   or (b0 == 0 and window[2] > 0) or (b1 == w and window[3] < map_w))
+        mine = np.unique(patch)
+        mine = mine[mine > 0]
+        touches = any(np.isin(edge, mine).any() for inside, edge in inner if inside)
+        return False, not (clipped or touches)
 
     @staticmethod
     def _successors(value: np.ndarray) -> np.ndarray:

@@ -57,6 +57,11 @@ import numpy as np
 from ncm_cli.geodesic import disk
 from ncm_cli.types import GridGeometry, Observation, OccupancyMap, RobotSpec
 
+try:
+    import numba
+except ImportError:  # pragma: no cover - exercised where numba is absent
+    numba = None
+
 
 class Mapper:
     def __init__(self, geometry: GridGeometry, robot: RobotSpec, cfg_mapping, per_robot: bool = False):
@@ -310,6 +315,14 @@ class Mapper:
 
     def _on_other_robot(self, wx, wy, ri, poses) -> np.ndarray:
         """Whether each point lies on the body of a robot other than the one that saw it."""
+        if _on_other_robot_jit is not None:
+            # The (points x robots) arrays below cost ~1.8 s a step with 100 robots; the loop
+            # tests the same float64 expression, so the answer is bit-for-bit the same.
+            return _on_other_robot_jit(
+                np.ascontiguousarray(wx, dtype=np.float64), np.ascontiguousarray(wy, dtype=np.float64),
+                np.ascontiguousarray(ri, dtype=np.int64), np.ascontiguousarray(poses[:, 0], dtype=np.float64),
+                np.ascontiguousarray(poses[:, 1], dtype=np.float64), float(self._body_r2),
+            )
         dx = wx[:, None] - poses[None, :, 0]
         dy = wy[:, None] - poses[None, :, 1]
         near = (dx * dx + dy * dy) <= self._body_r2  # (P, N)
@@ -323,3 +336,34 @@ class Mapper:
         ok = self.geometry.inside(all_cells)
         flat = all_cells[..., 0][ok] * self.geometry.shape[1] + all_cells[..., 1][ok]
         return flat, robot_of[ok]
+
+
+def _on_other_robot_loop(wx, wy, ri, px, py, r2):
+    """``Mapper._on_other_robot`` as a loop (compiled with numba), the same float64 test
+    ``dx * dx + dy * dy <= r2``. Robots are visited in x order from a slightly widened
+    ``x - r`` on, and the scan stops past ``x + r``: only a cheap pre-filter, the exact test decides."""
+    n_pts = wx.shape[0]
+    order = np.argsort(px)
+    sx = px[order]
+    sy = py[order]
+    r = np.sqrt(r2) * (1.0 + 1e-9) + 1e-12
+    out = np.zeros(n_pts, dtype=np.bool_)
+    for p in range(n_pts):
+        x = wx[p]
+        y = wy[p]
+        own = ri[p]
+        k = np.searchsorted(sx, x - r)
+        while k < sx.shape[0] and sx[k] <= x + r:
+            if order[k] != own:
+                dx = x - sx[k]
+                dy = y - sy[k]
+                if dx * dx + dy * dy <= r2:
+                    out[p] = True
+                    break
+            k += 1
+    return out
+
+
+_on_other_robot_jit = (
+    numba.njit(cache=True, nogil=True, error_model="numpy")(_on_other_robot_loop) if numba is not None else None
+)

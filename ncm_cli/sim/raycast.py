@@ -99,7 +99,16 @@ class HeightFieldCamera:
             r = self._arrays(xy, theta)
         if others is not None and len(others):
             alpha = theta[:, None] + self.phi[None, :]
-            self._cylinders(r, xy, np.cos(alpha), np.sin(alpha), np.asarray(others, dtype=np.float64))
+            centres = np.asarray(others, dtype=np.float64).reshape(-1, 2)
+            if compiled and _cylinders_jit is not None:
+                # (cameras x robots x columns) arrays and a Python loop over every pair that
+                # meets cost ~0.4 s a step with 100 robots; the loop does the same float64 maths.
+                _cylinders_jit(
+                    r, xy, np.cos(alpha), np.sin(alpha), centres, self.slope, float(self.cam.mount_height),
+                    self.robot_radius**2, self.robot_height,
+                )
+            else:
+                self._cylinders(r, xy, np.cos(alpha), np.sin(alpha), centres)
         z = r * self.cos_phi[None, None, :]
         z[~((z >= self.cam.near) & (z <= self.cam.far))] = 0.0
         return z.astype(np.float32)
@@ -323,7 +332,52 @@ def _march_columns(heights, origin, res, xy, theta, phi, slope, row_c, row_g, r_
                     break
 
 
+def _cylinders_loop(r, xy, dx, dy, centres, slope, cam_h, radius2, robot_height):
+    """``RayCaster._cylinders`` as a loop (compiled with numba), term for term the same
+    expressions, so the depth images are bit-for-bit those of the array version."""
+    n_cam = xy.shape[0]
+    n_c = centres.shape[0]
+    n_row, n_col = slope.shape
+    for i in range(n_cam):
+        for m in range(n_c):
+            rx = xy[i, 0] - centres[m, 0]
+            ry = xy[i, 1] - centres[m, 1]
+            dist2 = rx**2 + ry**2
+            if dist2 < 1e-12:
+                continue  # the camera's own robot
+            c_term = dist2 - radius2
+            for j in range(n_col):
+                b = rx * dx[i, j] + ry * dy[i, j]
+                disc = b * b - c_term
+                if not disc > 0:
+                    continue
+                root = np.sqrt(disc)
+                t_out = -b + root
+                if not t_out > 0:
+                    continue
+                tin = -b - root
+                if tin < 0.0:
+                    tin = 0.0
+                for h in range(n_row):
+                    ss = slope[h, j]
+                    z_in = cam_h + ss * tin
+                    if z_in >= 0.0 and z_in <= robot_height:
+                        hit = tin
+                    elif z_in > robot_height and ss < 0:
+                        r_top = (robot_height - cam_h) / ss
+                        if r_top >= tin and r_top <= t_out:
+                            hit = r_top
+                        else:
+                            continue
+                    else:
+                        continue
+                    if hit < r[i, h, j]:
+                        r[i, h, j] = hit
+
+
 if numba is not None:
     _march_columns_jit = numba.njit(cache=True, nogil=True, error_model="numpy")(_march_columns)
+    _cylinders_jit = numba.njit(cache=True, nogil=True, error_model="numpy")(_cylinders_loop)
 else:  # pragma: no cover
     _march_columns_jit = None
+    _cylinders_jit = None
