@@ -191,20 +191,7 @@ class Mapper:
         hit_idx, hit_robot, free_idx, free_robot = self._project(poses, np.asarray(obs.depth))
         fp_idx, fp_robot = self._footprint_cells(poses)
 
-        ev = self.evidence.reshape(-1)
-        hit_now = self._hit_now
-        hit_now[hit_idx] = True
-        miss = free_idx[~hit_now[free_idx]]
-        # Fancy assignment with repeated indices writes one value: one vote per cell and step.
-        ev[hit_idx] = np.minimum(ev[hit_idx].astype(np.int16) + self.hit_ev, self.max_ev).astype(np.int8)
-        ev[miss] = np.maximum(ev[miss].astype(np.int16) - self.miss_ev, 0).astype(np.int8)
-        fp_free = fp_idx[~hit_now[fp_idx]]
-        ev[fp_free] = 0
-        hit_now[hit_idx] = False
-
-        occ = self.occupied.reshape(-1)
-        for idx in (hit_idx, miss, fp_free):
-            occ[idx] = ev[idx] > 0
+        self._vote(self.evidence.reshape(-1), self.occupied.reshape(-1), self._hit_now, hit_idx, free_idx, fp_idx)
         exp = self.explored.reshape(-1)
         exp[hit_idx] = True
         exp[free_idx] = True
@@ -227,16 +214,20 @@ class Mapper:
         hits = hit_robot * hw + hit_idx
         free = free_robot * hw + free_idx
         feet = fp_robot * hw + fp_idx
-        ev = self._robot_evidence.reshape(-1)
-        hit_now = self._robot_hit_now
+        self._vote(self._robot_evidence.reshape(-1), self._robot_occupied.reshape(-1), self._robot_hit_now, hits, free, feet)
+
+    def _vote(self, ev: np.ndarray, occ: np.ndarray, hit_now: np.ndarray, hits: np.ndarray, free: np.ndarray,
+              feet: np.ndarray) -> None:
+        """One step's evidence on flat cell indices: a hit adds ``hit_ev``, a ray passing through
+        without a hit this step takes ``miss_ev``, a robot's footprint clears; ``occ`` follows."""
         hit_now[hits] = True
         miss = free[~hit_now[free]]
+        # Fancy assignment with repeated indices writes one value: one vote per cell and step.
         ev[hits] = np.minimum(ev[hits].astype(np.int16) + self.hit_ev, self.max_ev).astype(np.int8)
         ev[miss] = np.maximum(ev[miss].astype(np.int16) - self.miss_ev, 0).astype(np.int8)
         feet_free = feet[~hit_now[feet]]
         ev[feet_free] = 0
         hit_now[hits] = False
-        occ = self._robot_occupied.reshape(-1)
         for idx in (hits, miss, feet_free):
             occ[idx] = ev[idx] > 0
 
