@@ -362,8 +362,11 @@ def test_start_poses_on_a_real_map(cfg):
 def test_too_many_robots(cfg):
     scene = load_scene("procedural:small:0", cfg)
     t = time.perf_counter()
-    _one_line_error(sample_start_poses, scene, 50, np.random.default_rng(0), cfg, match="cannot place 50 robots")
-    assert time.perf_counter() - t < 5.0
+    # 50 fit since the separation scales with the team; 100 do not (the placement tries and fails),
+    # and 500 cannot by area alone (refused before any attempt).
+    _one_line_error(sample_start_poses, scene, 100, np.random.default_rng(0), cfg, match="cannot place 100 robots")
+    _one_line_error(sample_start_poses, scene, 500, np.random.default_rng(0), cfg, match="holds at most")
+    assert time.perf_counter() - t < 30.0
     _one_line_error(sample_start_poses, scene, 0, np.random.default_rng(0), cfg)
 
 

@@ -53,6 +53,13 @@ def sample_start_poses(scene: Scene, n_robots: int, rng: np.random.Generator, cf
     region = main_component(scene.free)
     if not region.any():
         raise NcmError(f"scene {scene.name} has no free space to start in")
+    if n >= _AREA_CHECK_MIN_ROBOTS:
+        fit = _area_bound(region, clearance, min_gap, res)
+        if n > fit:
+            raise NcmError(
+                f"cannot place {n} robots in scene {scene.name}: its free area holds at most {fit} robot bodies "
+                f"{min_gap:.2f} m apart (use fewer robots)"
+            )
     best = 0
     for attempt in range(attempts):
         anchor = _draw_anchor(scene.free, region, clearance, res, rng, scene.name)
@@ -68,6 +75,19 @@ def sample_start_poses(scene: Scene, n_robots: int, rng: np.random.Generator, cf
         f"< {sep:g} m, {clearance:g} m clearance and {min_gap:.2f} m between centres "
         "(use fewer robots or raise scene_loading.start_separation_m)"
     )
+
+
+# Teams this large are first checked against the area bound: a hopeless placement fails at once
+# instead of after every attempt.
+_AREA_CHECK_MIN_ROBOTS = 20
+
+
+def _area_bound(region: np.ndarray, clearance: float, min_gap: float, res: float) -> int:
+    """An upper bound on the robots that can start in ``region``: centres ``min_gap`` apart have
+    disjoint discs of radius ``min_gap / 2``, all inside the start cells grown by that radius."""
+    room = ndimage.distance_transform_edt(region) * res - res / 2
+    grown = ndimage.binary_dilation(room >= clearance, structure=disk(min_gap / 2 / res))
+    return int(grown.sum() * res * res / (np.pi * (min_gap / 2) ** 2))
 
 
 def start_separation(scene_loading, n_robots: int, min_gap_m: float) -> float:
