@@ -386,6 +386,8 @@ def training_figure(rows: list[dict], path: Path, settings: PlotSettings, title:
             ax.legend(fontsize=7)
         ax.set_title(name, fontsize=10)
         ax.set_ylabel(unit, fontsize=8)
+        if unit.endswith("(%)") and len(y) and np.ptp(y) < 1e-9:
+            ax.set_ylim(min(0.0, float(y.min())), 105.0)  # a flat share: show it against the full scale
         ax.set_xlabel("PPO update", fontsize=8)
         ax.xaxis.set_major_locator(MaxNLocator(integer=True))
         ax.grid(True, alpha=0.3)
