@@ -20,12 +20,7 @@ def _cfg(planner: str, robots: int, steps: int):
 
 def _team_episode(robots: int, steps: int):
     episode = Episode(_cfg("coscan", robots, steps), SCENE, 0)
-    try:
-        ctx = episode.start()
-        while ctx is not None:
-            ctx = episode.advance(episode.planner.plan(ctx))
-    finally:
-        episode.close()
+    episode.run()
     return episode
 
 

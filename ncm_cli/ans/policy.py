@@ -95,12 +95,7 @@ class ANSPolicy:
 
         with training_session(self.net) as session:
             episode = Episode(cfg, scene, int(seed), observer)
-            try:
-                ctx = episode.start()
-                while ctx is not None:
-                    ctx = episode.advance(episode.planner.plan(ctx))
-            finally:
-                episode.close()
+            episode.run()
             final = episode.planner.final_observation(episode.occ, episode.obs.poses, episode.robot_maps)
         return episode.result, session.decisions, final
 

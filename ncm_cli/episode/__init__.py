@@ -193,6 +193,16 @@ class Episode:
         except StopIteration:
             return None
 
+    def run(self) -> EpisodeResult:
+        """The whole episode with ``self.planner`` making every plan; its ``EpisodeResult``."""
+        try:
+            ctx = self.start()
+            while ctx is not None:
+                ctx = self.advance(self.planner.plan(ctx))
+        finally:
+            self.close()  # a planner that raised leaves the loop suspended: close its simulator now
+        return self.result
+
     def coverage(self) -> float:
         """Ground-truth open area seen so far, as a fraction (the loop's coverage)."""
         return float((self.occ.open & self.truth).sum()) / self.truth_cells
@@ -374,14 +384,7 @@ class Episode:
 
 
 def run_episode(cfg: DictConfig, scene_spec: str, seed: int, observer: EpisodeObserver | None = None) -> EpisodeResult:
-    episode = Episode(cfg, scene_spec, seed, observer)
-    try:
-        ctx = episode.start()
-        while ctx is not None:
-            ctx = episode.advance(episode.planner.plan(ctx))
-    finally:
-        episode.close()  # a planner that raised leaves the loop suspended: close its simulator now
-    return episode.result
+    return Episode(cfg, scene_spec, seed, observer).run()
 
 
 def _frontier_goals(occ: OccupancyMap, assignment: Assignment, cfg_frontiers: DictConfig) -> np.ndarray:

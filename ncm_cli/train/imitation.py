@@ -151,14 +151,7 @@ def labelled_episode(cfg_container: dict, actor_payload: dict, teacher_container
         cfg.planner, actor_for(actor_payload), make_planner(OmegaConf.create(teacher_container)), teacher_drives
     )
     observer = RolloutObserver(int(tcfg.critic_size))
-    episode = Episode(cfg, scene, int(seed), observer, planner=planner)
-    try:
-        ctx = episode.start()
-        while ctx is not None:
-            ctx = episode.advance(planner.plan(ctx))
-    finally:
-        episode.close()
-    result = episode.result
+    result = Episode(cfg, scene, int(seed), observer, planner=planner).run()
     if planner.steps != observer.steps:
         raise RuntimeError(f"labelled decisions ({len(planner.steps)}) and the loop's plans ({len(observer.steps)}) disagree")
     rewards = cycle_rewards(
