@@ -53,6 +53,10 @@ scene_loading:
   start_cluster_slack: 1.5  # walls, doors and furniture: a cluster needs this much more room than a disc
   start_clearance_m: 0.25   # free radius a start cell needs around the robot centre
   start_margin_m: 0.1       # gap between robot bodies at the start (centres >= 2 * radius + this)
+  start_team_margin_m: 0.25 # the gap in teams of start_team_min_robots or more: centres 0.61 m apart, just
+                            # outside a teammate's local-planner avoidance margin (0.51 m) plus a cell, so a
+                            # large team does not start as one blocked knot (docs/design.md, "Large teams")
+  start_team_min_robots: 20 # teams of at least this many robots use start_team_margin_m (0: never)
   start_attempts: 12        # start clusters tried before giving up on placing all robots
 
 procedural:

@@ -27,7 +27,7 @@ from ncm_cli.scene import (
     scene_stats,
     size_bin,
 )
-from ncm_cli.scene.starts import start_separation
+from ncm_cli.scene.starts import start_gap, start_separation
 from ncm_cli.types import FREE, OUTSIDE, WALL
 
 REPO = Path(__file__).resolve().parents[1]
@@ -310,7 +310,7 @@ def _check_starts(scene, poses, cfg):
     assert scene.free[cells[:, 0], cells[:, 1]].all()
     room = ndimage.distance_transform_edt(scene.free) * res - res / 2
     assert np.all(room[cells[:, 0], cells[:, 1]] >= sl.start_clearance_m - 1e-9)
-    gap = 2 * cfg.robot.radius + sl.start_margin_m
+    gap = start_gap(sl, cfg.robot.radius, n)
     sep = start_separation(sl, n, gap)
     apart = np.hypot(*(poses[:, None, :2] - poses[None, :, :2]).transpose(2, 0, 1))
     assert np.all(apart[~np.eye(n, dtype=bool)] >= gap - 1e-9)
@@ -337,7 +337,18 @@ def test_a_hundred_robots_start_as_a_compact_cluster_on_an_mp3d_large_scene(cfg)
     poses = sample_start_poses(scene, 100, np.random.default_rng(0), cfg)
     _check_starts(scene, poses, cfg)
     spread = np.hypot(*(poses[:, :2] - poses[:, :2].mean(axis=0)).T).max()
-    assert spread < start_separation(cfg.scene_loading, 100, 2 * cfg.robot.radius + cfg.scene_loading.start_margin_m)
+    assert spread < start_separation(cfg.scene_loading, 100, start_gap(cfg.scene_loading, cfg.robot.radius, 100))
+
+
+def test_large_teams_start_outside_each_others_avoidance_margins(cfg):
+    sl, radius = cfg.scene_loading, cfg.robot.radius
+    assert start_gap(sl, radius, 3) == start_gap(sl, radius, 19) == pytest.approx(2 * radius + sl.start_margin_m)
+    big = start_gap(sl, radius, 20)
+    assert big == pytest.approx(2 * radius + sl.start_team_margin_m) == start_gap(sl, radius, 100)
+    # A teammate blocks radius + local_avoid_margin_m, grown by the local planner's radius + extra margin.
+    p = cfg.planner
+    assert big > radius + p.local_avoid_margin_m + radius + p.local_inflate_extra_m
+    assert start_gap(OmegaConf.merge(sl, {"start_team_min_robots": 0}), radius, 100) == start_gap(sl, radius, 3)
 
 
 @pytest.mark.parametrize("spec, n", [("procedural:middle:0", 3), ("procedural:mp3d-large:2", 9), ("procedural:small:4", 9)])

@@ -13,7 +13,8 @@ When a greedy random placement runs out of room, the next attempts pack robots c
 (each new robot as close as possible to those placed) before giving up with an NcmError.
 
 The separation scales with the team unless ``start_separation_m`` is set: N bodies whose centres
-are ``2 * radius + start_margin_m`` apart fill a disc of diameter about
+are ``start_gap`` apart (``2 * radius + start_margin_m``; teams of ``start_team_min_robots`` or
+more keep ``start_team_margin_m`` between bodies) fill a disc of diameter about
 ``gap * 2 * sqrt(N * sqrt(3)/2 / pi)`` when hexagonally packed, and a building's walls and
 furniture need ``start_cluster_slack`` times that. Below ``start_separation_min_m`` (the paper's
 3 m, which 17 robots fit) the separation stays at that minimum, so small teams start as in the
@@ -42,7 +43,7 @@ def sample_start_poses(scene: Scene, n_robots: int, rng: np.random.Generator, cf
     robot = section(cfg, "robot") if cfg is not None and "robot" in cfg else None
     radius = float(robot.radius) if robot is not None else RobotSpec().radius
     clearance = max(float(sl.start_clearance_m), radius)
-    min_gap = 2.0 * radius + float(sl.start_margin_m)
+    min_gap = start_gap(sl, radius, int(n_robots))
     sep = start_separation(sl, int(n_robots), min_gap)
     attempts = max(1, int(sl.start_attempts))
     n = int(n_robots)
@@ -88,6 +89,18 @@ def _area_bound(region: np.ndarray, clearance: float, min_gap: float, res: float
     room = ndimage.distance_transform_edt(region) * res - res / 2
     grown = ndimage.binary_dilation(room >= clearance, structure=disk(min_gap / 2 / res))
     return int(grown.sum() * res * res / (np.pi * (min_gap / 2) ** 2))
+
+
+def start_gap(scene_loading, radius: float, n_robots: int) -> float:
+    """Least distance between start centres: bodies ``start_margin_m`` apart, or, in teams of at
+    least ``start_team_min_robots``, ``start_team_margin_m`` apart. A large team packed at the small
+    gap starts as one knot: every robot inside its neighbours' local-planner avoidance margins
+    (radius + local_avoid_margin_m + radius + local_inflate_extra_m = 0.51 m between centres), so
+    each first has to escape before it can go anywhere (docs/design.md, "Large teams")."""
+    margin = scene_loading.start_margin_m
+    if n_robots >= int(scene_loading.get("start_team_min_robots", 0) or 0) > 0:
+        margin = scene_loading.get("start_team_margin_m", margin)
+    return 2.0 * radius + float(margin)
 
 
 def start_separation(scene_loading, n_robots: int, min_gap_m: float) -> float:
