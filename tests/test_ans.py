@@ -337,3 +337,31 @@ def test_a_short_ans_decen_training_run_saves_and_resumes(tmp_path):
     assert all(torch.equal(planner.net.state_dict()[k], second["actor"][k]) for k in second["actor"])
     with pytest.raises(NcmError, match="holds a ans_decen model, not ans_cen"):
         ANSCenPlanner(compose(["planner=ans_cen", f"planner.checkpoint={run}"]).planner)
+
+
+@pytest.mark.parametrize("mode", ["cen", "decen"])
+def test_the_bundled_model_explores_a_scene_it_never_trained_on(mode):
+    """`planner=ans_cen` / `ans_decen` with no checkpoint load the packaged model (a trained one:
+    its file records the run that made it) and explore a held-out scene."""
+    from ncm_cli.ans.io import default_model
+    from ncm_cli.episode import run_episode
+
+    path = default_model(f"ans_{mode}")
+    assert path.is_file(), f"{path} is not bundled"
+    payload = torch.load(path, map_location="cpu", weights_only=True)
+    assert payload["policy"] == f"ans_{mode}" and payload["arch"]["size"] == 240
+    result = run_episode(compose([f"planner=ans_{mode}", "sim=grid", "episode.max_steps_base=400",
+                                  "episode.max_steps_per_m2=0"]), "procedural:small:5000", 0)
+    assert result.planner == f"ans-{mode}" and result.coverage > 0.5
+
+
+def test_the_bundled_ans_cen_model_refuses_another_team_size_in_one_line(tmp_path):
+    proc = subprocess.run(
+        [sys.executable, "-m", "ncm_cli.cli", "eval", "planner=ans_cen", "robots=5", "sim=grid",
+         "scene=procedural:small:0", "log.mcap=false", f"out={tmp_path / 'run'}"],
+        capture_output=True, text=True, timeout=300, cwd=REPO,
+    )
+    lines = [line for line in proc.stderr.splitlines() if line.strip()]
+    assert proc.returncode == 2 and len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
+    assert "ans_cen_default.pt" in lines[0] and "3 robots, not 5" in lines[0]
+    assert not (tmp_path / "run").exists()
