@@ -18,8 +18,8 @@ more keep ``start_team_margin_m`` between bodies) fill a disc of diameter about
 ``gap * 2 * sqrt(N * sqrt(3)/2 / pi)`` when hexagonally packed, and a building's walls and
 furniture need ``start_cluster_slack`` times that. Below ``start_separation_min_m`` (the paper's
 3 m, which 17 robots fit) the separation stays at that minimum, so small teams start as in the
-paper. With 100 robots it is 7.2 m, which every procedural scene tried fits (mp3d-large seeds 0-1,
-mp3d-middle 0, large 0, three start seeds each), and 5 m fits none.
+paper. With 100 robots it is 9.6 m (7.2 m at the small teams' gap, which every procedural scene
+tried fits: mp3d-large seeds 0-1, mp3d-middle 0, large 0, three start seeds each; 5 m fits none).
 """
 
 from __future__ import annotations
