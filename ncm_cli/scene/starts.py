@@ -97,10 +97,10 @@ def start_gap(scene_loading, radius: float, n_robots: int) -> float:
     gap starts as one knot: every robot inside its neighbours' local-planner avoidance margins
     (radius + local_avoid_margin_m + radius + local_inflate_extra_m = 0.51 m between centres), so
     each first has to escape before it can go anywhere (docs/design.md, "Large teams")."""
-    margin = scene_loading.start_margin_m
-    if n_robots >= int(scene_loading.get("start_team_min_robots", 0) or 0) > 0:
-        margin = scene_loading.get("start_team_margin_m", margin)
-    return 2.0 * radius + float(margin)
+    team_min = int(scene_loading.get("start_team_min_robots") or 0)  # 0 / null: never
+    large_team = team_min > 0 and n_robots >= team_min
+    margin = scene_loading.get("start_team_margin_m") if large_team else None
+    return 2.0 * radius + float(scene_loading.start_margin_m if margin is None else margin)
 
 
 def start_separation(scene_loading, n_robots: int, min_gap_m: float) -> float:
