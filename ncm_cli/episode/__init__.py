@@ -11,10 +11,11 @@ from __future__ import annotations
 
 import time
 from dataclasses import asdict, dataclass, field
+from types import SimpleNamespace
 from typing import Protocol
 
 import numpy as np
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 
 from ncm_cli import stop
 from ncm_cli.config import robot_spec
@@ -252,6 +253,10 @@ class Episode:
             look_steps = np.zeros(n, dtype=np.int64)
             look_limit = int(cfg.episode.look_at_goal_steps)
             given_up = GivenUpGoals(int(cfg.episode.unreachable_goal_memory_steps))
+            # Read once: an OmegaConf lookup costs microseconds, and the loop below makes ~30 a step.
+            cfg_frontiers = SimpleNamespace(**OmegaConf.to_container(cfg.frontiers, resolve=True))
+            replan_when_idle = bool(cfg.episode.replan_when_idle)
+            stuck_limit = int(cfg.episode.stuck_steps)
 
             step = 0
             while True:
@@ -261,13 +266,13 @@ class Episode:
                 events = ReplanEvents(
                     step=step,
                     goal_reached=goal_reached.copy(),
-                    goal_not_frontier=has_goal & ~_frontier_goals(occ, assignment, cfg.frontiers),
+                    goal_not_frontier=has_goal & ~_frontier_goals(occ, assignment, cfg_frontiers),
                     goals_left=int(has_goal.sum()),
                 )
                 due = last_plan_step is None or step - last_plan_step >= plan_every
                 # A robot that reached (or gave up on) its goal since the last plan waits for one; a
                 # robot the planner left without a goal does not trigger a replan every step.
-                idle = bool(cfg.episode.replan_when_idle) and bool(goal_reached.any())
+                idle = replan_when_idle and bool(goal_reached.any())
                 # Event-driven replans (idle robots, planner events) wait a few steps after the last
                 # plan: events come in bursts as a goal's surroundings are seen, and each plan costs FMM fields.
                 settled = last_plan_step is not None and step - last_plan_step >= min_gap
@@ -317,7 +322,7 @@ class Episode:
                             given_up.add(tuple(int(v) for v in goal), step)
                     # A frontier right behind the robot is only explored once the camera faces it: turn
                     # to it before asking for a new goal, or the planner hands back the same one.
-                    if near_goal and look_steps[i] < look_limit and is_frontier(occ, goal[None], cfg.frontiers)[0]:
+                    if near_goal and look_steps[i] < look_limit and is_frontier(occ, goal[None], cfg_frontiers)[0]:
                         waypoints[i], look[i] = goal_xy, True
                         look_steps[i] += 1
                         continue
@@ -345,7 +350,7 @@ class Episode:
                     observer.on_step(step, obs, occ, waypoints, {"coverage": coverage, "collisions": collisions})
                 # Nobody moved or turned for this long, while reachable frontiers remain: waiting
                 # robots get new goals within a planning cycle, so this only happens when they cannot.
-                if still_steps >= int(cfg.episode.stuck_steps):
+                if still_steps >= stuck_limit:
                     done_reason = "stuck"
                     break
             loop_s = time.perf_counter() - loop_start
