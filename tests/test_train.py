@@ -236,9 +236,15 @@ def test_tiny_training_run_then_resume(tmp_path):
     with pytest.raises(NcmError, match="cannot apply overrides"):
         train_cli(None, resume_dir=run, overrides=["train.no_such_key=3"])
 
-    train_cli(None, resume_dir=run, overrides=[f"resume={run}", "train.updates=2", "train.lr_actor=1.0e-4"])
+    assert not list(run.glob("model_u*.pt"))  # train.snapshot_every 0: model.pt alone
+    train_cli(None, resume_dir=run, overrides=[f"resume={run}", "train.updates=2", "train.lr_actor=1.0e-4",
+                                               "train.snapshot_every=2"])
     rows = runio.read_csv(run / "metrics.csv")
     assert [r["update"] for r in rows] == ["1", "2"]
+    assert [p.name for p in run.glob("model_u*.pt")] == ["model_u2.pt"]
+    snapshot = torch.load(run / "model_u2.pt", weights_only=True)
+    latest = torch.load(run / "model.pt", weights_only=True)
+    assert all(torch.equal(snapshot["actor"][k], latest["actor"][k]) for k in latest["actor"])
     # A learning rate given on resume replaces the one in the saved optimizer state.
     lrs = [g["lr"] for g in read_checkpoint(run)["optimizer"]["param_groups"]]
     assert lrs == [1.0e-4, float(cfg.train.lr_critic)]
@@ -282,6 +288,19 @@ def test_training_on_cuda_without_a_gpu_is_one_line_before_any_rollout(tmp_path)
     assert proc.returncode == 2, proc.stderr
     lines = [line for line in proc.stderr.splitlines() if line.strip()]
     assert len(lines) == 1 and "train.device=cuda" in lines[0] and "Traceback" not in proc.stderr, proc.stderr
+    assert not run.exists()
+
+
+def test_a_negative_snapshot_interval_is_one_line_before_any_rollout(tmp_path):
+    import subprocess
+    import sys
+
+    run = tmp_path / "run"
+    proc = subprocess.run([sys.executable, "-m", "ncm_cli.cli", "train", *TINY, "train.snapshot_every=-1", f"out={run}"],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2, proc.stderr
+    lines = [line for line in proc.stderr.splitlines() if line.strip()]
+    assert len(lines) == 1 and "train.snapshot_every must be >= 0" in lines[0] and "Traceback" not in proc.stderr, proc.stderr
     assert not run.exists()
 
 

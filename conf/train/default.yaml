@@ -8,6 +8,8 @@ episodes_per_update: 12       # whole episodes per PPO update (the paper: 12 par
                               # one update per episode each)
 updates: 1000                 # total PPO updates (resume continues up to this)
 save_every: 10                # checkpoint every this many updates (and at the end)
+snapshot_every: 0             # also keep the actor of every this many updates as model_u<N>.pt (model
+                              # selection compares fixed snapshots); 0: only model.pt, the latest
 init: null                    # start from a model file (the actor) or a run's checkpoint.pt (actor and
                               # critic; the optimiser starts fresh). null: random weights
 learner_threads: null         # torch threads for the PPO update; null: half the CPU count (at least 1).

@@ -67,6 +67,11 @@ def save_checkpoint(run_dir: Path, actor, critic: Critic | None, optimizer: torc
     return path
 
 
+def snapshot_name(update: int) -> str:
+    """The file of the actor after ``update`` (``train.snapshot_every``), beside ``model.pt``."""
+    return f"model_u{int(update)}.pt"
+
+
 def read_checkpoint(run_dir: Path) -> dict:
     """The payload of ``<run_dir>/checkpoint.pt``, checked to be a training checkpoint."""
     path = Path(run_dir) / CHECKPOINT_FILE

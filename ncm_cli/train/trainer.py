@@ -28,7 +28,9 @@ from ncm_cli.errors import NcmError, RunAborted
 from ncm_cli.experiments import plots, runio
 from ncm_cli.experiments.host import host_label, package_versions, utc_stamp
 from ncm_cli.ncm.io import CHECKPOINT_FILE, model_payload, read_payload, resolve_model_path
-from ncm_cli.train.checkpoint import checkpoint_config, load_init_critic, read_checkpoint, restore, save_checkpoint
+from ncm_cli.train.checkpoint import (
+    checkpoint_config, load_init_critic, read_checkpoint, restore, save_checkpoint, snapshot_name,
+)
 from ncm_cli.train.critic import Critic
 from ncm_cli.train.imitation import (
     WARMSTART_COLUMNS, WARMSTART_FILE, Buffer, check_warmstart, fit, labelled_episode, teacher_config,
@@ -119,6 +121,8 @@ def validate(cfg: DictConfig) -> None:
     for key in ("episodes_per_update", "updates", "save_every", "epochs", "minibatches", "critic_size"):
         if int(t[key]) < 1:
             raise NcmError(f"train.{key} must be >= 1, got {t[key]}")
+    if int(t.get("snapshot_every") or 0) < 0:
+        raise NcmError(f"train.snapshot_every must be >= 0 (0: no snapshots), got {t.snapshot_every}")
     if t.workers is not None and int(t.workers) < 1:
         raise NcmError(f"train.workers must be >= 1 or null, got {t.workers}")
     check_episode_config(cfg)
@@ -217,6 +221,10 @@ class Trainer:
                                         self.counters, self.cfg)
                         saved = update
                         plots.training_curve(self.run_dir, self.rows, self.cfg, progress.console)
+                    snapshot_every = int(self.t.get("snapshot_every") or 0)  # absent from older runs
+                    if snapshot_every > 0 and update % snapshot_every == 0:
+                        # Model selection compares fixed snapshots, so they must outlive model.pt.
+                        self.policy.save_model(self.run_dir / snapshot_name(update))
                     progress.console.print(_line(row))
         except KeyboardInterrupt:
             interrupted = True
