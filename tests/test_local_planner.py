@@ -359,3 +359,28 @@ def test_compiled_and_numpy_descent_agree_on_random_fields():
         if k % 4 == 0:
             value = np.round(value)  # ties: both must pick the first neighbour in order
         assert np.array_equal(lp._successors_numpy(value), lp._successors_jit(value, lp._DR, lp._DC, lp._INV_LEN))
+
+
+def test_nearby_robots_are_the_teammates_within_range_by_their_last_cells():
+    """The stacked neighbour test against the plain rule: every other robot whose last
+    planned-from cell lies within local_avoid_range_m, with that cell, whoever reported last."""
+    geom = GridGeometry((200, 200), RES, (0.0, 0.0))
+    occ = OccupancyMap(geom, np.ones(geom.shape, bool), walled(geom.shape))
+    planner = LocalPlanner(geom, ROBOT, PLANNER)
+    rng = np.random.default_rng(5)
+    last = {}
+    for _ in range(300):  # robots report in random order, some many times, some never
+        key = int(rng.integers(0, 40))
+        cell = rng.integers(2, 198, size=2)
+        planner.next_waypoint(occ, key, cell, cell)
+        last[key] = cell.copy()
+        probe = int(rng.integers(0, 40))
+        at = rng.integers(2, 198, size=2)
+        got = planner._nearby_robots(probe, at, None)
+        want = {k: c for k, c in last.items() if k != probe and np.hypot(*(c - at)) <= planner.avoid_range}
+        assert got.keys() == want.keys()
+        assert all(np.array_equal(got[k], want[k]) for k in want)
+    others = rng.integers(2, 198, size=(12, 2))
+    got = planner._nearby_robots(0, others[3], others)
+    want = {k: c for k, c in enumerate(others) if np.hypot(*(c - others[3])) <= planner.avoid_range}
+    assert got.keys() == want.keys() and all(np.array_equal(got[k], want[k]) for k in want)
