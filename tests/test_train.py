@@ -277,31 +277,27 @@ def test_train_device_auto_cpu_cuda(monkeypatch):
     assert learner_device("auto") == learner_device("cuda") == "cuda"
 
 
-@pytest.mark.skipif(torch.cuda.is_available(), reason="needs a machine without a CUDA GPU")
-def test_training_on_cuda_without_a_gpu_is_one_line_before_any_rollout(tmp_path):
+def assert_train_refuses_in_one_line(tmp_path, override: str, message: str) -> None:
+    """``ncm train`` with ``override``: exit 2, one stderr line holding ``message``, no run dir."""
     import subprocess
     import sys
 
     run = tmp_path / "run"
-    proc = subprocess.run([sys.executable, "-m", "ncm_cli.cli", "train", *TINY, "train.device=cuda", f"out={run}"],
+    proc = subprocess.run([sys.executable, "-m", "ncm_cli.cli", "train", *TINY, override, f"out={run}"],
                           capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2, proc.stderr
     lines = [line for line in proc.stderr.splitlines() if line.strip()]
-    assert len(lines) == 1 and "train.device=cuda" in lines[0] and "Traceback" not in proc.stderr, proc.stderr
+    assert len(lines) == 1 and message in lines[0] and "Traceback" not in proc.stderr, proc.stderr
     assert not run.exists()
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="needs a machine without a CUDA GPU")
+def test_training_on_cuda_without_a_gpu_is_one_line_before_any_rollout(tmp_path):
+    assert_train_refuses_in_one_line(tmp_path, "train.device=cuda", "train.device=cuda")
 
 
 def test_a_negative_snapshot_interval_is_one_line_before_any_rollout(tmp_path):
-    import subprocess
-    import sys
-
-    run = tmp_path / "run"
-    proc = subprocess.run([sys.executable, "-m", "ncm_cli.cli", "train", *TINY, "train.snapshot_every=-1", f"out={run}"],
-                          capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 2, proc.stderr
-    lines = [line for line in proc.stderr.splitlines() if line.strip()]
-    assert len(lines) == 1 and "train.snapshot_every must be >= 0" in lines[0] and "Traceback" not in proc.stderr, proc.stderr
-    assert not run.exists()
+    assert_train_refuses_in_one_line(tmp_path, "train.snapshot_every=-1", "train.snapshot_every must be >= 0")
 
 
 def test_the_learner_moves_to_its_device_and_back(cfg, monkeypatch):
