@@ -224,6 +224,7 @@ train:
   - 32
   - 32
   critic_hidden: 128
+  snapshot_every: 10
 gym:
   map_size: 128
   max_frontiers: 128
