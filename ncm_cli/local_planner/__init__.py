@@ -156,11 +156,10 @@ class LocalPlanner:
 
     def reset(self) -> None:
         self._fields: dict[int, _Field] = {}
-        # Each robot's last planned-from cell, stacked in first-seen order, so that the neighbour
-        # test is one vector operation instead of a Python loop over the team (100 robots: 8 % of a step).
-        self._last_keys: list[int] = []
-        self._last_slot: dict[int, int] = {}
-        self._last_stack = np.zeros((0, 2), dtype=np.int64)
+        # Each robot's last planned-from cell, row = robot index, so that the neighbour test is one
+        # vector operation instead of a Python loop over the team (100 robots: 8 % of a step).
+        self._last_cells = np.zeros((0, 2), dtype=np.int64)
+        self._reported = np.zeros(0, dtype=bool)
         self.fields_computed = 0  # FMM runs (a re-plan may take several: window growth, fallbacks)
         self.fields_skipped = 0  # fields proven unreachable for the robot without a march
         self.calls = 0
@@ -254,32 +253,28 @@ class LocalPlanner:
         return tuple(int(v) for v in window), tuple(int(v) for v in outer)
 
     def _remember_cell(self, key: int, robot: np.ndarray) -> None:
-        slot = self._last_slot.get(key)
-        if slot is None:
-            slot = self._last_slot[key] = len(self._last_keys)
-            self._last_keys.append(key)
-            if slot >= len(self._last_stack):
-                grown = np.zeros((max(8, 2 * len(self._last_stack)), 2), dtype=np.int64)
-                grown[: len(self._last_stack)] = self._last_stack
-                self._last_stack = grown
-        self._last_stack[slot] = robot
+        if key >= len(self._last_cells):
+            rows = max(8, 2 * len(self._last_cells), key + 1)
+            self._last_cells = np.concatenate([self._last_cells, np.zeros((rows - len(self._last_cells), 2), np.int64)])
+            self._reported = np.concatenate([self._reported, np.zeros(rows - len(self._reported), bool)])
+        self._last_cells[key] = robot
+        self._reported[key] = True
 
     def _nearby_robots(self, key: int, robot, others) -> dict:
         """{robot id: cell} of the other robots within ``local_avoid_range_m``."""
         if not self.avoid:
             return {}
         if others is None:
-            keys = np.asarray(self._last_keys, dtype=np.int64)
-            cells = self._last_stack[: len(keys)]
+            cells, candidate = self._last_cells, self._reported.copy()
+            if key < len(candidate):
+                candidate[key] = False
         else:
             cells = np.asarray(others, dtype=np.int64).reshape(-1, 2)
-            keys = np.arange(len(cells))
-        near = np.hypot(cells[:, 0] - robot[0], cells[:, 1] - robot[1]) <= self.avoid_range
-        if others is None:
-            near &= keys != key
+            candidate = np.ones(len(cells), dtype=bool)
+        near = candidate & (np.hypot(cells[:, 0] - robot[0], cells[:, 1] - robot[1]) <= self.avoid_range)
         picked = np.flatnonzero(near)
-        chosen = cells[picked].copy()  # the stack changes as other robots move on
-        return {int(keys[i]): chosen[j] for j, i in enumerate(picked)}
+        chosen = cells[picked].copy()  # the stored cells change as the other robots move on
+        return {int(k): c for k, c in zip(picked, chosen)}
 
     def _robots_moved(self, field: _Field, near: dict) -> bool:
         """Another robot came near, left, or moved enough to matter since the field was built."""

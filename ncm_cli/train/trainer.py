@@ -207,6 +207,7 @@ class Trainer:
         )
         interrupted = False
         saved = start
+        snapshot_every = int(self.t.get("snapshot_every") or 0)  # absent from runs begun before it
         try:
             with progress:
                 if warm_left:
@@ -221,7 +222,6 @@ class Trainer:
                                         self.counters, self.cfg)
                         saved = update
                         plots.training_curve(self.run_dir, self.rows, self.cfg, progress.console)
-                    snapshot_every = int(self.t.get("snapshot_every") or 0)  # absent from older runs
                     if snapshot_every > 0 and update % snapshot_every == 0:
                         # Model selection compares fixed snapshots, so they must outlive model.pt.
                         self.policy.save_model(self.run_dir / snapshot_name(update))
