@@ -302,6 +302,33 @@ def generalize_command(
     run_generalize(configs, overrides=saved, run_dir=run_dir, resuming=resume_dir is not None)
 
 
+@app.command("compare")
+def compare_command(
+    runs: List[Path] = typer.Argument(..., help="Directories of ncm eval runs (their episodes.csv)."),
+    baseline: str = typer.Option("coscan", "--baseline", "-b", help="The planner every other one is paired with."),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", help="Also write the tables as markdown here."),
+    as_json: bool = typer.Option(False, "--json", help="One JSON object on stdout instead of tables."),
+) -> None:
+    """Planners of one or more eval runs against a baseline on the same episodes: steps ratio
+    per size bin, coverage gap, steps after 95 % coverage, and the mean ratio (the selection score)."""
+    import json
+
+    from rich.console import Console
+    from rich.markdown import Markdown
+
+    from ncm_cli.experiments import runio
+    from ncm_cli.experiments.compare import compare_markdown, compare_runs
+
+    result = compare_runs(list(runs), baseline)
+    text = compare_markdown(result)
+    if out is not None:
+        runio.atomic_write_text(out, text)
+    if as_json:
+        sys.stdout.write(json.dumps(result) + "\n")
+    else:
+        Console(width=max(Console().width, 130)).print(Markdown(text))
+
+
 @app.command("replay")
 def replay_command(
     log: Path = typer.Argument(..., help="An episode log (.mcap) written by ncm eval."),

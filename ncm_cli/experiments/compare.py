@@ -1,0 +1,162 @@
+"""``ncm compare``: planners of one or more eval runs against a baseline, on paired episodes.
+
+A model is selected, and a table row is judged, by its steps relative to CoScan's on the *same*
+episodes (scene, seed, team size, simulator). Candidates often come from separate runs (one run
+per training snapshot, the baseline run once), so this reads several ``episodes.csv`` files,
+pairs every candidate episode with the baseline's, and reports per size bin:
+
+- ``ratio``: the candidate's mean steps / the baseline's mean steps over the paired episodes
+  (the model card's selection score is the mean of these ratios over the bins);
+- ``coverage_gap_pt``: mean coverage % minus the baseline's (the tables' completion check);
+- ``tail``: mean steps after 95 % coverage (``steps - steps_to_95``), where the learned planner
+  has lost most of its steps;
+- ``complete``: episodes ending with the map complete.
+
+``score_se`` is a bootstrap standard error of the score (episodes resampled in pairs within each
+bin, a fixed generator seed so the figure repeats): with five scenes a bin it is about 0.02,
+which is what separates two candidates and what does not.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+from ncm_cli.errors import NcmError
+from ncm_cli.experiments import runio
+from ncm_cli.experiments.evaluate import BIN_ORDER
+
+BOOTSTRAP_SAMPLES = 2000
+_BOOTSTRAP_SEED = 20221201
+
+
+def episode_key(row: dict) -> tuple:
+    """What makes two rows the same episode for different planners."""
+    return (str(row.get("scene_spec") or row["scene"]), int(row["seed"]), int(row["robots"]), str(row["sim"]))
+
+
+def load_runs(run_dirs: list[Path]) -> list[tuple[str, list[dict]]]:
+    """(run name, rows) per run directory; one clear error for a directory without episodes."""
+    runs = []
+    names = [Path(d).name for d in run_dirs]
+    for d, name in zip(run_dirs, names):
+        path = Path(d) / "episodes.csv"
+        if not path.is_file():
+            raise NcmError(f"{d} holds no episodes.csv (give the directory of an ncm eval run)")
+        rows = runio.read_csv(path)
+        for column in ("scene", "seed", "robots", "sim", "planner", "size_bin", "steps", "coverage", "done_reason"):
+            if rows and column not in rows[0]:
+                raise NcmError(f"{path} has no '{column}' column: not an ncm eval episodes.csv")
+        # Two runs of the same name (runs/a/x, runs/b/x) stay apart by their full path.
+        runs.append((name if names.count(name) == 1 else str(d), rows))
+    return runs
+
+
+def compare_runs(run_dirs: list[Path], baseline: str = "coscan") -> dict:
+    """Every (run, planner) other than ``baseline`` against the baseline's episodes.
+
+    The baseline's rows come from the runs in the order given; an episode the baseline ran in
+    several runs keeps the first (the same seed gives the same episode on one install)."""
+    runs = load_runs(run_dirs)
+    base: dict[tuple, dict] = {}
+    for _, rows in runs:
+        for row in rows:
+            if row["planner"] == baseline:
+                base.setdefault(episode_key(row), row)
+    if not base:
+        raise NcmError(f"no run among {', '.join(str(d) for d in run_dirs)} holds episodes of the baseline "
+                       f"planner '{baseline}' (pass --baseline, or add a run that has them)")
+    candidates: dict[str, list[dict]] = defaultdict(list)
+    for name, rows in runs:
+        for row in rows:
+            if row["planner"] != baseline:
+                candidates[f"{name}/{row['planner']}"].append(row)
+    if not candidates:
+        raise NcmError(f"the runs hold only '{baseline}' episodes: nothing to compare with it")
+    out = {"baseline": baseline, "candidates": []}
+    for label, rows in candidates.items():
+        out["candidates"].append(_compare_one(label, rows, base))
+    return out
+
+
+def _compare_one(label: str, rows: list[dict], base: dict[tuple, dict]) -> dict:
+    pairs = defaultdict(list)  # size bin -> [(candidate row, baseline row)]
+    unpaired = 0
+    for row in rows:
+        other = base.get(episode_key(row))
+        if other is None:
+            unpaired += 1
+        else:
+            pairs[str(row["size_bin"])].append((row, other))
+    bins = sorted(pairs, key=lambda b: (BIN_ORDER.index(b) if b in BIN_ORDER else 99, b))
+    by_bin = []
+    for b in bins:
+        cand = [p[0] for p in pairs[b]]
+        ref = [p[1] for p in pairs[b]]
+        steps, ref_steps = _mean(cand, "steps"), _mean(ref, "steps")
+        by_bin.append({
+            "size_bin": b,
+            "episodes": len(cand),
+            "steps": steps,
+            "baseline_steps": ref_steps,
+            "ratio": steps / ref_steps,
+            "coverage_pct": 100.0 * _mean(cand, "coverage"),
+            "coverage_gap_pt": 100.0 * (_mean(cand, "coverage") - _mean(ref, "coverage")),
+            "tail": _tail(cand),
+            "baseline_tail": _tail(ref),
+            "complete": sum(r["done_reason"] == "complete" for r in cand),
+            "baseline_complete": sum(r["done_reason"] == "complete" for r in ref),
+        })
+    score = float(np.mean([r["ratio"] for r in by_bin])) if by_bin else None
+    return {
+        "candidate": label,
+        "paired": sum(r["episodes"] for r in by_bin),
+        "unpaired": unpaired,
+        "score": score,
+        "score_se": _bootstrap_se([pairs[b] for b in bins]) if by_bin else None,
+        "bins": by_bin,
+    }
+
+
+def _mean(rows: list[dict], column: str) -> float:
+    return float(np.mean([float(r[column]) for r in rows]))
+
+
+def _tail(rows: list[dict]) -> float | None:
+    """Mean steps after 95 % coverage over the episodes that reached it (None if none did)."""
+    tails = [int(r["steps"]) - int(r["steps_to_95"]) for r in rows if int(r.get("steps_to_95", -1) or -1) >= 0]
+    return float(np.mean(tails)) if tails else None
+
+
+def _bootstrap_se(bins: list[list[tuple[dict, dict]]]) -> float:
+    rng = np.random.default_rng(_BOOTSTRAP_SEED)
+    arrays = [(np.array([float(a["steps"]) for a, _ in p]), np.array([float(b["steps"]) for _, b in p])) for p in bins]
+    scores = np.zeros(BOOTSTRAP_SAMPLES)
+    for cand, ref in arrays:
+        pick = rng.integers(0, len(cand), size=(BOOTSTRAP_SAMPLES, len(cand)))
+        scores += cand[pick].mean(axis=1) / ref[pick].mean(axis=1)
+    return float((scores / len(arrays)).std(ddof=1))
+
+
+def compare_markdown(result: dict) -> str:
+    """One table per candidate, the layout of the model card's selection tables."""
+    lines = []
+    for c in result["candidates"]:
+        se = f" ± {c['score_se']:.3f}" if c["score_se"] is not None else ""
+        score = f"{c['score']:.3f}{se}" if c["score"] is not None else "n/a"
+        lines += [f"**{c['candidate']}** vs {result['baseline']}: score {score} "
+                  f"({c['paired']} paired episodes, {c['unpaired']} without a baseline episode)", ""]
+        lines += ["| size bin | episodes | steps | baseline steps | ratio | coverage % | gap pt | tail after 95 % | baseline tail | complete |",
+                  "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+        for r in c["bins"]:
+            tail = "" if r["tail"] is None else f"{r['tail']:.0f}"
+            btail = "" if r["baseline_tail"] is None else f"{r['baseline_tail']:.0f}"
+            lines.append(
+                f"| {r['size_bin']} | {r['episodes']} | {r['steps']:.1f} | {r['baseline_steps']:.1f} | {r['ratio']:.3f} "
+                f"| {r['coverage_pct']:.2f} | {r['coverage_gap_pt']:+.2f} | {tail} | {btail} "
+                f"| {r['complete']}/{r['episodes']} |"
+            )
+        lines.append("")
+    return "\n".join(lines)
