@@ -154,7 +154,7 @@ def slot_room(res=0.1):
 
 def test_frontiers_reachable_only_through_unseen_space_are_dropped():
     from ncm_cli.config import compose
-    from ncm_cli.episode import _reachable_frontiers
+    from ncm_cli.episode.loop import _reachable_frontiers
     from ncm_cli.geodesic import GeodesicOracle, GeodesicSettings
 
     occ, slot_end = slot_room()
@@ -209,7 +209,7 @@ def test_frontier_reachability_setting_is_checked_and_old_configs_run_optimistic
 def test_reachability_morphology_matches_scipy():
     from scipy import ndimage
 
-    from ncm_cli.geodesic import _close_3x3, _dilate, disk
+    from ncm_cli.geodesic.oracle import _close_3x3, _dilate, disk
 
     rng = np.random.default_rng(1)
     for _ in range(200):

@@ -347,7 +347,7 @@ def test_tight_door_falls_back_to_the_tight_margin():
 
 
 def test_compiled_and_numpy_descent_agree_on_random_fields():
-    import ncm_cli.local_planner as lp
+    import ncm_cli.local_planner.field_planner as lp
 
     if lp._successors_jit is None:
         pytest.skip("numba not installed: only the numpy rule runs")

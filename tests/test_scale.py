@@ -50,7 +50,7 @@ def test_hundred_robot_episode_moves_and_maps():
 
 def test_compiled_robot_kernels_match_the_arrays():
     """The numba loops that the large teams need give bit-for-bit the array versions' answers."""
-    from ncm_cli.mapping import _on_other_robot_jit
+    from ncm_cli.mapping.mapper import _on_other_robot_jit
     from ncm_cli.sim.raycast import HeightFieldCamera, _cylinders_jit
 
     if _on_other_robot_jit is None or _cylinders_jit is None:

@@ -19,7 +19,8 @@ from gymnasium import spaces
 from omegaconf import DictConfig, ListConfig
 
 from ncm_cli.config import compose
-from ncm_cli.episode import Episode, _reachable_frontiers, check_episode_config, cycle_rewards
+from ncm_cli.episode import Episode, check_episode_config, cycle_rewards
+from ncm_cli.episode.loop import _reachable_frontiers
 from ncm_cli.errors import NcmError
 from ncm_cli.geodesic import GeodesicSettings
 from ncm_cli.planners.base import PlanningContext

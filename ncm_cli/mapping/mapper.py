@@ -1,0 +1,360 @@
+"""Depth images + poses of every robot -> one fused occupancy grid (explored / occupied).
+
+Per robot and step (all robots are processed together, fully vectorised):
+
+- Pixels are subsampled (``pixel_stride_rows`` / ``pixel_stride_cols``) and back-projected with
+  the pinhole model of ``CameraSpec`` (z-depth, focal = (W/2)/tan(hfov/2), row 0 at the top, the
+  optical centre at the robot's position, ``mount_height`` above the floor, looking along the
+  heading). Ranges are *planar* distances from the camera, so the seen area is a circular sector.
+- Points between ``obstacle_min_height_m`` and ``obstacle_max_height_m`` are obstacle hits (pushed
+  ``hit_push_m`` further along their ray, so that a face lying on a cell boundary -- common with
+  grid-built scenes -- is mapped in the obstacle's cell, not the free one in front); points
+  below the band are floor (open); points above it are overhangs and only let rays pass beneath.
+  Returns beyond ``max_depth_m`` are dropped.
+- Free space: every image column is a planar ray. It is open up to its visible end: the nearest
+  obstacle hit of that column (minus ``free_stop_m``). A column with no hit within range -- only
+  floor, overhangs, or no return at all -- is cleared up to ``max_depth_m`` when
+  ``clear_empty_rays`` is on (as Active-Neural-SLAM-like mappers that paint the whole visible
+  sector do), otherwise up to its farthest floor return. Rays are sampled at ``ray_step_m`` from a
+  precomputed per-column table (thinned near the camera, where neighbouring rays nearly
+  coincide), so a step is a handful of array operations. Floor points are only used where the
+  rays do not reach (behind a low obstacle).
+- Fusion keeps a small per-cell evidence count instead of freezing cells: a hit adds
+  ``hit_evidence``, a cell crossed by a ray (and hit by no robot in the same step) loses
+  ``miss_evidence``, clamped to [0, ``max_evidence``]; a cell is occupied while its evidence is
+  positive. A new obstacle (a person, a chair pushed in) is occupied at once, and a cell that
+  is re-scanned free a few times (it went away) is open again, while a wall that a ray
+  merely grazes at a shallow angle in one frame survives.
+- Each robot's own footprint (``robot.radius``) is explored and free -- it stands there -- unless
+  a depth hit lands on it in the same step.
+- Other robots (``robot_bodies``): the paper marks robots seen by others as occupied while they
+  are there. Taken literally (``obstacle``: a body is just more points) that hurts twice: the
+  ring of hits around a robot, just outside its footprint, walls that robot in for its own local
+  planner (its cell lies inside the inflated ring), and a robot standing in a doorway makes the
+  rooms behind it unreachable, which the loop can mistake for a finished map. With ``ignore``
+  (default) a hit within ``radius + hit_push_m + robot_body_margin_m`` of another robot's centre
+  -- poses are shared -- ends its ray (it occludes what lies behind) but is not written to the
+  map, so the map holds the building only; the local planner keeps robots apart instead
+  (``planner.local_avoid_robots``). Other moving things are handled by the re-labelling rule.
+
+``update`` returns a copy of the map by default, so a caller can keep snapshots; pass
+``copy=False`` for live arrays that the next ``update`` overwrites.
+
+Per-robot maps (``Mapper(..., per_robot=True)``, off by default: ANS-DeCen asks for them):
+besides the fused map, every robot keeps its own map, fused by the same evidence rule from its
+own rays, hits and footprint only (``robot_maps``). A robot's map never sees another robot's
+depth; only the body filter above uses the shared poses (a robot recognises another robot in its
+image). The fused map's ``explored`` is exactly the union of the robots' ``explored``; its
+``occupied`` fuses all robots' evidence, so it differs from the robots' own verdicts only on
+cells that they saw differently (docs/ans.md measures how often). Without the flag nothing of
+this is allocated or computed.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ncm_cli.geodesic import disk
+from ncm_cli.types import GridGeometry, Observation, OccupancyMap, RobotSpec
+
+try:
+    import numba
+except ImportError:  # pragma: no cover - exercised where numba is absent
+    numba = None
+
+
+class Mapper:
+    def __init__(self, geometry: GridGeometry, robot: RobotSpec, cfg_mapping, per_robot: bool = False):
+        self.geometry = geometry
+        self.per_robot = bool(per_robot)
+        self.robot = robot
+        cam = robot.camera
+        cfg = cfg_mapping
+        self.max_depth = float(cfg.max_depth_m)
+        self.h_min = float(cfg.obstacle_min_height_m)
+        self.h_max = float(cfg.obstacle_max_height_m)
+        self.stride_r = max(1, int(cfg.pixel_stride_rows))
+        self.stride_c = max(1, int(cfg.pixel_stride_cols))
+        self.free_stop = float(cfg.free_stop_m)
+        self.hit_push = float(cfg.hit_push_m)
+        bodies = str(cfg.robot_bodies)
+        if bodies not in ("ignore", "obstacle"):
+            raise ValueError(f"mapping.robot_bodies must be 'ignore' or 'obstacle', got {bodies!r}")
+        self.ignore_bodies = bodies == "ignore"
+        self._body_r2 = (robot.radius + self.hit_push + float(cfg.robot_body_margin_m)) ** 2
+        self.clear_empty_rays = bool(cfg.clear_empty_rays)
+        self.hit_ev = int(cfg.hit_evidence)
+        self.miss_ev = int(cfg.miss_evidence)
+        self.max_ev = int(cfg.max_evidence)
+        if not (0 < self.hit_ev <= self.max_ev <= 127 and self.miss_ev > 0):
+            raise ValueError("mapping evidence must satisfy 0 < hit_evidence <= max_evidence <= 127, miss_evidence > 0")
+
+        f = cam.focal_px
+        # Sample the pixel centres in the middle of each stride block.
+        self._r0 = self.stride_r // 2
+        self._c0 = self.stride_c // 2
+        rows = np.arange(self._r0, cam.height, self.stride_r)
+        cols = np.arange(self._c0, cam.width, self.stride_c)
+        right = (cols + 0.5 - cam.width / 2.0) / f  # lateral offset per metre of depth, + = right
+        down = (rows + 0.5 - cam.height / 2.0) / f  # height drop per metre of depth
+        self._left = (-right).astype(np.float32)  # (C,)
+        self._range_per_z = np.sqrt(1.0 + right**2).astype(np.float32)  # planar range / z
+        self._down = down.astype(np.float32)  # (R,)
+        self._col_angle = np.arctan2(-right, 1.0)  # (C,) ray bearing relative to the heading
+        self._mount = float(cam.mount_height)
+
+        step = float(cfg.ray_step_m)
+        n_samples = int(np.ceil(self.max_depth / step)) + 1
+        ray_s = np.minimum(np.arange(n_samples) * step, self.max_depth)  # (K,)
+        # Near the camera neighbouring rays are much closer than a sample step: thin them out
+        # (every 2^j-th column) so that the lateral spacing stays about ``ray_step_m``.
+        d_angle = float(np.abs(np.diff(self._col_angle)).max()) if len(cols) > 1 else np.pi
+        thin = np.floor(np.log2(np.maximum(1.0, step / np.maximum(ray_s * d_angle, 1e-9))))
+        every = (2 ** thin).astype(np.int64)  # (K,)
+        cc, kk = np.nonzero((np.arange(len(cols))[:, None] % every[None, :]) == 0)
+        self._ray_c = cc  # (M,) column of each kept sample
+        self._ray_sm = ray_s[kk].astype(np.float32)  # (M,) its range
+
+        res = geometry.resolution
+        fp = disk(int(np.ceil(robot.radius / res)))
+        yy, xx = np.nonzero(fp)
+        r = fp.shape[0] // 2
+        off = np.stack([yy - r, xx - r], axis=1)
+        # Cells whose centre lies under the robot body.
+        keep = np.hypot(off[:, 0], off[:, 1]) * res <= robot.radius + 1e-9
+        self._footprint = off[keep]  # (F, 2)
+
+        h, w = geometry.shape
+        self._hw = h * w
+        self._hit_now = np.zeros(self._hw, dtype=bool)
+        self.n_robots = 0
+        self.reset()
+
+    # ------------------------------------------------------------------ state
+    def reset(self, n_robots: int | None = None) -> None:
+        h, w = self.geometry.shape
+        self.explored = np.zeros((h, w), dtype=bool)
+        self.occupied = np.zeros((h, w), dtype=bool)
+        self.evidence = np.zeros((h, w), dtype=np.int8)
+        self.n_robots = int(n_robots) if n_robots else 0
+        self._by_robot = np.zeros((self.n_robots, h, w), dtype=bool)
+        if self.per_robot:
+            self._robot_evidence = np.zeros((self.n_robots, h, w), dtype=np.int8)
+            self._robot_occupied = np.zeros((self.n_robots, h, w), dtype=bool)
+            self._robot_hit_now = np.zeros(self.n_robots * h * w, dtype=bool)
+        self.updates = 0
+
+    @property
+    def map(self) -> OccupancyMap:
+        """The live map (arrays change on the next ``update``)."""
+        return OccupancyMap(self.geometry, self.explored, self.occupied)
+
+    def robot_maps(self, copy: bool = True) -> list[OccupancyMap]:
+        """Each robot's own map (``per_robot=True`` only): its ``explored`` is ``explored_by_robot[i]``.
+        ``copy=False``: live arrays that the next ``update`` overwrites."""
+        if not self.per_robot:
+            raise RuntimeError("per-robot maps were not asked for: build the Mapper with per_robot=True")
+        pick = (lambda a: a.copy()) if copy else (lambda a: a)
+        return [OccupancyMap(self.geometry, pick(self._by_robot[i]), pick(self._robot_occupied[i]))
+                for i in range(self.n_robots)]
+
+    @property
+    def explored_by_robot(self) -> np.ndarray:
+        """(N, H, W) bool: cells each robot has seen (or stood on) itself."""
+        return self._by_robot
+
+    def explored_cells_by_robot(self) -> np.ndarray:
+        return self._by_robot.reshape(self.n_robots, -1).sum(axis=1)
+
+    def explored_area_by_robot(self) -> np.ndarray:
+        """(N,) square metres each robot explored itself."""
+        return self.explored_cells_by_robot() * self.geometry.resolution**2
+
+    def overlap_ratio(self) -> float:
+        """sum over robots of their own explored area / fused explored area - 1 (0 = no overlap)."""
+        union = int(self.explored.sum())
+        if union == 0 or self.n_robots == 0:
+            return 0.0
+        return float(self.explored_cells_by_robot().sum()) / union - 1.0
+
+    # ----------------------------------------------------------------- update
+    def update(self, obs: Observation, copy: bool = True) -> OccupancyMap:
+        poses = np.asarray(obs.poses, dtype=np.float64).reshape(-1, 3)
+        n = len(poses)
+        if n != self.n_robots:
+            if self.updates:
+                raise ValueError(f"the mapper saw {self.n_robots} robots, now {n}: call reset() between episodes")
+            self.reset(n)
+        if obs.depth is None:
+            raise ValueError("the mapper needs depth images (the simulator returned none)")
+
+        hit_idx, hit_robot, free_idx, free_robot = self._project(poses, np.asarray(obs.depth))
+        fp_idx, fp_robot = self._footprint_cells(poses)
+
+        self._vote(self.evidence.reshape(-1), self.occupied.reshape(-1), self._hit_now, hit_idx, free_idx, fp_idx)
+        exp = self.explored.reshape(-1)
+        exp[hit_idx] = True
+        exp[free_idx] = True
+        exp[fp_idx] = True
+        by = self._by_robot.reshape(n, -1)
+        by[hit_robot, hit_idx] = True
+        by[free_robot, free_idx] = True
+        by[fp_robot, fp_idx] = True
+        if self.per_robot:
+            self._update_robot_maps(hit_idx, hit_robot, free_idx, free_robot, fp_idx, fp_robot)
+        self.updates += 1
+        if copy:
+            return OccupancyMap(self.geometry, self.explored.copy(), self.occupied.copy())
+        return self.map
+
+    def _update_robot_maps(self, hit_idx, hit_robot, free_idx, free_robot, fp_idx, fp_robot) -> None:
+        """The fused rule of ``update`` on each robot's own evidence: indices into the stacked
+        (N, H, W) arrays, so that a robot's hits only shield its own misses."""
+        hw = self._hw
+        hits = hit_robot * hw + hit_idx
+        free = free_robot * hw + free_idx
+        feet = fp_robot * hw + fp_idx
+        self._vote(self._robot_evidence.reshape(-1), self._robot_occupied.reshape(-1), self._robot_hit_now, hits, free, feet)
+
+    def _vote(self, ev: np.ndarray, occ: np.ndarray, hit_now: np.ndarray, hits: np.ndarray, free: np.ndarray,
+              feet: np.ndarray) -> None:
+        """One step's evidence on flat cell indices: a hit adds ``hit_ev``, a ray passing through
+        without a hit this step takes ``miss_ev``, a robot's footprint clears; ``occ`` follows."""
+        hit_now[hits] = True
+        miss = free[~hit_now[free]]
+        # Fancy assignment with repeated indices writes one value: one vote per cell and step.
+        ev[hits] = np.minimum(ev[hits].astype(np.int16) + self.hit_ev, self.max_ev).astype(np.int8)
+        ev[miss] = np.maximum(ev[miss].astype(np.int16) - self.miss_ev, 0).astype(np.int8)
+        feet_free = feet[~hit_now[feet]]
+        ev[feet_free] = 0
+        hit_now[hits] = False
+        for idx in (hits, miss, feet_free):
+            occ[idx] = ev[idx] > 0
+
+    def _cells_flat(self, x: np.ndarray, y: np.ndarray, *extra: np.ndarray):
+        """World points -> flat cell indices of those inside the map (and the matching extras)."""
+        g = self.geometry
+        col = np.floor((x - g.origin[0]) / g.resolution).astype(np.int64)
+        row = np.floor((y - g.origin[1]) / g.resolution).astype(np.int64)
+        h, w = g.shape
+        ok = (row >= 0) & (row < h) & (col >= 0) & (col < w)
+        flat = row[ok] * w + col[ok]
+        return (flat, *(e[ok] for e in extra))
+
+    def _project(self, poses: np.ndarray, depth: np.ndarray):
+        n = len(poses)
+        z = depth[:, self._r0 :: self.stride_r, self._c0 :: self.stride_c].astype(np.float32, copy=False)
+        z = np.where(np.isfinite(z), z, 0.0).astype(np.float32, copy=False)  # (N, R, C)
+        rng = z * self._range_per_z
+        height = self._mount - z * self._down[:, None]
+        inrange = (z > 0) & (rng <= self.max_depth)
+        obstacle = inrange & (height >= self.h_min) & (height <= self.h_max)
+        floor = inrange & (height < self.h_min)
+
+        # Visible end of every column: its nearest obstacle hit.
+        hit_rng = np.where(obstacle, rng, np.inf).min(axis=1)  # (N, C)
+        has_hit = np.isfinite(hit_rng)
+        if self.clear_empty_rays:
+            empty_end = np.full_like(hit_rng, self.max_depth)
+        else:
+            empty_end = np.where(floor, rng, 0.0).max(axis=1)
+        end = np.where(has_hit, hit_rng - self.free_stop, empty_end)
+
+        cos_t, sin_t = np.cos(poses[:, 2]), np.sin(poses[:, 2])
+        px, py = poses[:, 0], poses[:, 1]
+        robot_of = np.broadcast_to(np.arange(n)[:, None, None], z.shape)
+
+        # Obstacle hits, and the floor points that the rays miss (behind a low obstacle), in the world.
+        pts = obstacle | (floor & (rng > end[:, None, :]))
+        zi = z[pts]
+        li = np.broadcast_to(self._left, z.shape)[pts]
+        ri = robot_of[pts]
+        is_hit = obstacle[pts]
+        # A hit lies on the surface; a face on a cell boundary would land in the free cell in
+        # front about half the time. Push hits a little along the ray, into the surface's cell.
+        zi = np.where(is_hit, zi * (1.0 + self.hit_push / np.maximum(rng[pts], 1e-6)), zi)
+        ci, si = cos_t[ri], sin_t[ri]
+        wx = px[ri] + zi * (ci - li * si)
+        wy = py[ri] + zi * (si + li * ci)
+        if self.ignore_bodies and n > 1:
+            # Hits on another robot's body (poses are shared) occlude the ray but are no map
+            # obstacle: see the module notes.
+            is_hit = is_hit & ~self._on_other_robot(wx, wy, ri, poses)
+        flat, ri, is_hit = self._cells_flat(wx, wy, ri, is_hit)
+        hit_idx, hit_robot = flat[is_hit], ri[is_hit]
+        floor_idx, floor_robot = flat[~is_hit], ri[~is_hit]
+
+        # Ray samples in front of the visible end, in cell units straight away.
+        g = self.geometry
+        inv = 1.0 / g.resolution
+        bearing = poses[:, 2:3] + self._col_angle[None, :]  # (N, C)
+        dcx = (np.cos(bearing) * inv).astype(np.float32)[:, self._ray_c]  # (N, M)
+        dcy = (np.sin(bearing) * inv).astype(np.float32)[:, self._ray_c]
+        cx0 = ((px - g.origin[0]) * inv).astype(np.float32)[:, None]
+        cy0 = ((py - g.origin[1]) * inv).astype(np.float32)[:, None]
+        s = self._ray_sm[None, :]
+        col = np.floor(cx0 + s * dcx).astype(np.int64)  # (N, M)
+        row = np.floor(cy0 + s * dcy).astype(np.int64)
+        h, w = g.shape
+        take = (s <= end[:, self._ray_c]) & (row >= 0) & (row < h) & (col >= 0) & (col < w)
+        ray_idx = (row * w + col)[take]
+        ray_robot = np.broadcast_to(np.arange(n)[:, None], take.shape)[take]
+
+        free_idx = np.concatenate([ray_idx, floor_idx])
+        free_robot = np.concatenate([ray_robot, floor_robot])
+        return hit_idx, hit_robot, free_idx, free_robot
+
+    def _on_other_robot(self, wx, wy, ri, poses) -> np.ndarray:
+        """Whether each point lies on the body of a robot other than the one that saw it."""
+        if _on_other_robot_jit is not None:
+            # The (points x robots) arrays below cost ~1.8 s a step with 100 robots; the loop
+            # tests the same float64 expression, so the answer is bit-for-bit the same.
+            return _on_other_robot_jit(
+                np.ascontiguousarray(wx, dtype=np.float64), np.ascontiguousarray(wy, dtype=np.float64),
+                np.ascontiguousarray(ri, dtype=np.int64), np.ascontiguousarray(poses[:, 0], dtype=np.float64),
+                np.ascontiguousarray(poses[:, 1], dtype=np.float64), float(self._body_r2),
+            )
+        dx = wx[:, None] - poses[None, :, 0]
+        dy = wy[:, None] - poses[None, :, 1]
+        near = (dx * dx + dy * dy) <= self._body_r2  # (P, N)
+        near[np.arange(len(ri)), ri] = False
+        return near.any(axis=1)
+
+    def _footprint_cells(self, poses: np.ndarray):
+        cells = self.geometry.world_to_cell(poses[:, :2])  # (N, 2)
+        all_cells = cells[:, None, :] + self._footprint[None, :, :]  # (N, F, 2)
+        robot_of = np.broadcast_to(np.arange(len(poses))[:, None], all_cells.shape[:2])
+        ok = self.geometry.inside(all_cells)
+        flat = all_cells[..., 0][ok] * self.geometry.shape[1] + all_cells[..., 1][ok]
+        return flat, robot_of[ok]
+
+
+def _on_other_robot_loop(wx, wy, ri, px, py, r2):
+    """``Mapper._on_other_robot`` as a loop (compiled with numba), the same float64 test
+    ``dx * dx + dy * dy <= r2``. Robots are visited in x order from a slightly widened
+    ``x - r`` on, and the scan stops past ``x + r``: only a cheap pre-filter, the exact test decides."""
+    n_pts = wx.shape[0]
+    order = np.argsort(px)
+    sx = px[order]
+    sy = py[order]
+    r = np.sqrt(r2) * (1.0 + 1e-9) + 1e-12
+    out = np.zeros(n_pts, dtype=np.bool_)
+    for p in range(n_pts):
+        x = wx[p]
+        y = wy[p]
+        own = ri[p]
+        k = np.searchsorted(sx, x - r)
+        while k < sx.shape[0] and sx[k] <= x + r:
+            if order[k] != own:
+                dx = x - sx[k]
+                dy = y - sy[k]
+                if dx * dx + dy * dy <= r2:
+                    out[p] = True
+                    break
+            k += 1
+    return out
+
+
+_on_other_robot_jit = (
+    numba.njit(cache=True, nogil=True, error_model="numpy")(_on_other_robot_loop) if numba is not None else None
+)
