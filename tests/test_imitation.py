@@ -66,6 +66,17 @@ def test_a_teacher_driven_episode_is_the_teachers_own_and_every_plan_is_labelled
     assert student_ep.result["steps"] != teacher_ep.result["steps"] or student_ep.agreed < student_ep.labelled
 
 
+def test_a_privileged_teacher_is_handed_the_truth_and_labels_the_students_graphs():
+    """train.warmstart=coscan_oracle: the loop hands the truth to the wrapper, which passes it on."""
+    from ncm_cli.episode import run_episode
+
+    cfg = cfg_of("train.warmstart=coscan_oracle")
+    _, (teacher_ep, _) = episode_pair(cfg)
+    oracle = run_episode(compose(SHORT + ["sim=grid", "planner=coscan_oracle"]), "procedural:small:1", 3)
+    assert teacher_ep.result["steps"] == oracle.steps and teacher_ep.result["plans"] == oracle.plans
+    assert teacher_ep.labelled > 0
+
+
 def test_fitting_the_labels_raises_their_likelihood_and_fits_the_critic():
     cfg = cfg_of("train.warmstart_epochs=6", "train.warmstart_minibatch=16")
     actor, episodes = episode_pair(cfg)

@@ -533,3 +533,87 @@ if __name__ == "__main__":  # python tests/test_planners.py: planning times on r
         for name in NAMES:
             ms = time_planner(cfg_all[name], occ, frontiers, robots, repeats=10)
             print(f"  {name:8s} {ms:7.1f} ms / plan")
+
+
+# --------------------------------------------------------------------------- privileged teacher
+
+
+def _oracle_cfg():
+    return compose(["planner=coscan_oracle"])
+
+
+def _with_truth(ctx, truth):
+    from dataclasses import replace
+
+    return replace(ctx, truth=truth)
+
+
+def test_coscan_oracle_splits_the_unexplored_truth_and_plans_valid_goals():
+    cfg = _oracle_cfg()
+    walls = corridor_walls()
+    explored = np.zeros_like(walls)
+    explored[:, 80:120] = True
+    occ = snapshot(walls, explored)
+    frontiers = extract_frontiers(occ)
+    robots = [[20, 95], [20, 105]]
+    planner = make_planner(cfg.planner)
+    planner.reset(2)
+    ctx = _with_truth(context(occ, frontiers, robots, cfg), ~walls)
+    goals = planner.plan(ctx).goals
+    assert_valid(planner.plan(ctx), frontiers, 2)
+    # Equal shares of the corridor left and right: one robot each way, not both to the nearer side.
+    assert sorted(int(g[1]) < 100 for g in goals) == [False, True]
+
+
+def test_coscan_oracle_with_nothing_true_left_plans_as_coscan():
+    cfg = _oracle_cfg()
+    walls = corridor_walls()
+    explored = np.zeros_like(walls)
+    explored[:, 60:140] = True
+    occ = snapshot(walls, explored)
+    frontiers = extract_frontiers(occ)
+    robots = [[20, 90], [20, 110], [10, 100]]
+    oracle, coscan = make_planner(cfg.planner), make_planner(compose(["planner=coscan"]).planner)
+    oracle.reset(3)
+    coscan.reset(3)
+    truth = explored & ~walls  # every frontier borders something that is not there (a wall's far side)
+    got = oracle.plan(_with_truth(context(occ, frontiers, robots, cfg, seed=4), truth)).goals
+    want = coscan.plan(context(occ, frontiers, robots, cfg, seed=4)).goals
+    assert np.array_equal(got, want)
+
+
+def test_coscan_oracle_refuses_a_context_without_the_truth():
+    cfg = _oracle_cfg()
+    occ = open_corridor()
+    planner = make_planner(cfg.planner)
+    planner.reset(1)
+    with pytest.raises(NcmError, match="needs the ground truth"):
+        planner.plan(context(occ, frontiers_from_nodes([[20, 50]]), [[20, 20]], cfg))
+
+
+def test_only_privileged_planners_are_handed_the_truth(monkeypatch):
+    from ncm_cli.episode import Episode
+    from ncm_cli.planners.coscan_oracle import CoScanOraclePlanner
+
+    seen = {}
+
+    def recording(cls):
+        original = cls.assign
+
+        def assign(self, ctx):
+            seen.setdefault(type(self).__name__, ctx.truth)
+            return original(self, ctx)
+
+        monkeypatch.setattr(cls, "assign", assign)
+
+    recording(CoScanPlanner)
+    recording(CoScanOraclePlanner)
+    truths = {}
+    for name in ("coscan", "coscan_oracle"):
+        cfg = compose([f"planner={name}", "sim=grid", "log.mcap=false", "episode.max_steps_base=40",
+                       "episode.max_steps_per_m2=0"])
+        episode = Episode(cfg, "procedural:small:0", 0)
+        episode.run()
+        truths[name] = episode.truth
+    assert seen["CoScanPlanner"] is None
+    assert seen["CoScanOraclePlanner"] is not None and np.array_equal(seen["CoScanOraclePlanner"], truths["coscan_oracle"])

@@ -18,7 +18,8 @@ device: auto                  # auto | cpu | cuda: where the PPO update (actor +
                               # when torch sees a GPU. Rollouts stay on the CPU workers either way
 
 # Warm start (ncm_cli/train/imitation.py): DAgger from a teacher planner before the first PPO update.
-warmstart: null               # the teacher: a planner of conf/planner (coscan, greedy, voronoi, mtsp, custom);
+warmstart: null               # the teacher: a planner of conf/planner (coscan, greedy, voronoi, mtsp, custom,
+                              # or coscan_oracle, which sees the ground truth);
                               # null: PPO from the start
 warmstart_planner: {}         # planner.* overrides for the teacher: +train.warmstart_planner.tour=tsp
 warmstart_iterations: 10      # DAgger iterations (each: collect, then fit; a checkpoint after each)

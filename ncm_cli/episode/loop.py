@@ -219,6 +219,7 @@ class Episode:
         # A decentralised planner (ANS-DeCen) also gets one map per robot, and each robot's local
         # planner drives on its own map; the fused map stays the team's map for coverage and the end.
         per_robot = bool(getattr(planner, "per_robot_maps", False))
+        privileged = bool(getattr(planner, "privileged", False))
         mapper = Mapper(geometry, self.robot, cfg.mapping, per_robot=per_robot)
         local = LocalPlanner(geometry, self.robot, cfg.planner, team_size=n)
         controller = Controller(cfg.controller, self.robot.motion)
@@ -286,6 +287,7 @@ class Episode:
                         step=step, map=occ, frontiers=frontiers, robot_cells=robot_cells, robot_poses=obs.poses,
                         geodesic=oracle, previous=assignment, goal_reached=goal_reached.copy(), rng=planner_rng,
                         robot_maps=tuple(mapper.robot_maps()) if per_robot else None,
+                        truth=truth if privileged else None,
                     )
                     self.step, self.occ, self.obs = step, occ, obs
                     assignment = yield ctx

@@ -31,6 +31,9 @@ class PlanningContext:
     # Each robot's own map (from its own depth images only), only for planners whose class sets
     # ``per_robot_maps = True`` (ANS-DeCen); None otherwise, and the loop keeps no such maps.
     robot_maps: tuple[OccupancyMap, ...] | None = None
+    # The ground-truth open cells (map geometry), only for planners whose class sets
+    # ``privileged = True`` (teachers for imitation, e.g. CoScan-Oracle); None for every other.
+    truth: np.ndarray | None = None
 
 
 class GlobalPlanner(ABC):
@@ -40,6 +43,9 @@ class GlobalPlanner(ABC):
     # True: the episode loop also keeps one map per robot, hands them in ``ctx.robot_maps`` and
     # drives each robot's local planner on its own map (a decentralised team shares no map).
     per_robot_maps: bool = False
+    # True: the loop also hands the ground truth in ``ctx.truth``. Such a planner cannot be
+    # deployed (no robot knows the building beforehand); it serves as a teacher or a reference.
+    privileged: bool = False
 
     def __init__(self, cfg: DictConfig):
         self.cfg = cfg  # the composed `planner` config group

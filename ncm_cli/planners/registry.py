@@ -21,6 +21,7 @@ from omegaconf import DictConfig
 from ncm_cli.errors import NcmError
 from ncm_cli.planners.base import GlobalPlanner
 from ncm_cli.planners.coscan import CoScanPlanner
+from ncm_cli.planners.coscan_oracle import CoScanOraclePlanner
 from ncm_cli.planners.greedy import GreedyPlanner
 from ncm_cli.planners.mtsp import MTSPPlanner
 from ncm_cli.planners.voronoi import VoronoiPlanner
@@ -97,6 +98,7 @@ PLANNERS: dict[str, type[GlobalPlanner]] = {
     "voronoi": VoronoiPlanner,
     "mtsp": MTSPPlanner,
     "coscan": CoScanPlanner,
+    "coscan_oracle": CoScanOraclePlanner,
     "ncm": _ncm,
     "ans_cen": _ans_cen,
     "ans_decen": _ans_decen,

@@ -24,7 +24,9 @@ A checkpoint is saved after every iteration, with the iteration count, so ``resu
 with the next one; the decision buffer is not saved, and refills from there.
 
 Teachers: any planner of ``conf/planner`` with its config group (``coscan``, ``greedy``,
-``voronoi``, ``mtsp``, or ``custom`` with ``train.warmstart_planner.target``). Its goals must be
+``voronoi``, ``mtsp``, or ``custom`` with ``train.warmstart_planner.target``), and the privileged
+``coscan_oracle``, which plans with the ground truth (the wrapper below is as privileged as its
+teacher, so the loop hands the truth through; the student's graph never holds it). Its goals must be
 frontier nodes of the context (every built-in classical planner's are); a goal that is not, or
 that the robot cannot reach in the student's graph, is left unlabelled.
 """
@@ -80,6 +82,7 @@ class TeacherLabelledPlanner(ClassicalPlanner):
         if self.student.sample:
             raise NcmError("train.warmstart runs the student deterministically; drop planner.sample=true")
         self.teacher = teacher
+        self.privileged = bool(getattr(teacher, "privileged", False))  # the loop passes the truth on to it
         self.teacher_drives = teacher_drives
         self.graphs: list[GraphInput] = []
         self.labels: list[np.ndarray] = []
