@@ -49,6 +49,8 @@ def test_candidates_of_other_runs_are_paired_with_the_baseline_episode_by_episod
     assert large["ratio"] == pytest.approx(1.2)
     assert c["score"] == pytest.approx((340 / 400 + 1.2) / 2)
     assert large["coverage_gap_pt"] == pytest.approx(-1.0)
+    assert c["all"]["ratio"] == pytest.approx((90 + 250 + 1200) / (100 + 300 + 1000))
+    assert c["all"]["episodes"] == 3 and c["all"]["complete"] == 3
     assert small["tail"] == pytest.approx((30 + 10) / 2) and small["baseline_tail"] == pytest.approx((20 + 50) / 2)
     assert 0 < c["score_se"] < 1
     # The bootstrap has its own fixed generator: the figure repeats.

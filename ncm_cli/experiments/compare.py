@@ -10,7 +10,10 @@ pairs every candidate episode with the baseline's, and reports per size bin:
 - ``coverage_gap_pt``: mean coverage % minus the baseline's (the tables' completion check);
 - ``tail``: mean steps after 95 % coverage (``steps - steps_to_95``), where the learned planner
   has lost most of its steps;
-- ``complete``: episodes ending with the map complete.
+- ``complete``: episodes ending with the map complete;
+
+and the same over all paired episodes (``all``: its ratio is of the overall means, so large
+maps weigh more, as in a table of mean steps over a map set).
 
 ``score_se`` is a bootstrap standard error of the score (episodes resampled in pairs within each
 bin, a fixed generator seed so the figure repeats): with five scenes a bin it is about 0.02,
@@ -110,6 +113,17 @@ def _compare_one(label: str, rows: list[dict], base: dict[tuple, dict]) -> dict:
             "baseline_complete": sum(r["done_reason"] == "complete" for r in ref),
         })
     score = float(np.mean([r["ratio"] for r in by_bin])) if by_bin else None
+    every = [p for b in bins for p in pairs[b]]
+    overall = None
+    if every:
+        cand, ref = [p[0] for p in every], [p[1] for p in every]
+        overall = {
+            "episodes": len(cand), "steps": _mean(cand, "steps"), "baseline_steps": _mean(ref, "steps"),
+            "ratio": _mean(cand, "steps") / _mean(ref, "steps"), "coverage_pct": 100.0 * _mean(cand, "coverage"),
+            "coverage_gap_pt": 100.0 * (_mean(cand, "coverage") - _mean(ref, "coverage")),
+            "complete": sum(r["done_reason"] == "complete" for r in cand),
+            "baseline_complete": sum(r["done_reason"] == "complete" for r in ref),
+        }
     return {
         "candidate": label,
         "paired": sum(r["episodes"] for r in by_bin),
@@ -117,6 +131,7 @@ def _compare_one(label: str, rows: list[dict], base: dict[tuple, dict]) -> dict:
         "score": score,
         "score_se": _bootstrap_se([pairs[b] for b in bins]) if by_bin else None,
         "bins": by_bin,
+        "all": overall,
     }
 
 
@@ -157,6 +172,12 @@ def compare_markdown(result: dict) -> str:
                 f"| {r['size_bin']} | {r['episodes']} | {r['steps']:.1f} | {r['baseline_steps']:.1f} | {r['ratio']:.3f} "
                 f"| {r['coverage_pct']:.2f} | {r['coverage_gap_pt']:+.2f} | {tail} | {btail} "
                 f"| {r['complete']}/{r['episodes']} |"
+            )
+        a = c["all"]
+        if a is not None:
+            lines.append(
+                f"| **all** | {a['episodes']} | {a['steps']:.1f} | {a['baseline_steps']:.1f} | {a['ratio']:.3f} "
+                f"| {a['coverage_pct']:.2f} | {a['coverage_gap_pt']:+.2f} | | | {a['complete']}/{a['episodes']} |"
             )
         lines.append("")
     return "\n".join(lines)
