@@ -548,30 +548,30 @@ def _with_truth(ctx, truth):
     return replace(ctx, truth=truth)
 
 
-def test_coscan_oracle_splits_the_unexplored_truth_and_plans_valid_goals():
-    cfg = _oracle_cfg()
+def _corridor_explored_between(c0: int, c1: int):
+    """The closed corridor, explored between columns c0 and c1: (walls, explored, map, frontiers)."""
     walls = corridor_walls()
     explored = np.zeros_like(walls)
-    explored[:, 80:120] = True
+    explored[:, c0:c1] = True
     occ = snapshot(walls, explored)
-    frontiers = extract_frontiers(occ)
-    robots = [[20, 95], [20, 105]]
+    return walls, explored, occ, extract_frontiers(occ)
+
+
+def test_coscan_oracle_splits_the_unexplored_truth_and_plans_valid_goals():
+    cfg = _oracle_cfg()
+    walls, _, occ, frontiers = _corridor_explored_between(80, 120)
     planner = make_planner(cfg.planner)
     planner.reset(2)
-    ctx = _with_truth(context(occ, frontiers, robots, cfg), ~walls)
-    goals = planner.plan(ctx).goals
-    assert_valid(planner.plan(ctx), frontiers, 2)
+    assignment = planner.plan(_with_truth(context(occ, frontiers, [[20, 95], [20, 105]], cfg), ~walls))
+    assert_valid(assignment, frontiers, 2)
+    goals = assignment.goals
     # Equal shares of the corridor left and right: one robot each way, not both to the nearer side.
     assert sorted(int(g[1]) < 100 for g in goals) == [False, True]
 
 
 def test_coscan_oracle_with_nothing_true_left_plans_as_coscan():
     cfg = _oracle_cfg()
-    walls = corridor_walls()
-    explored = np.zeros_like(walls)
-    explored[:, 60:140] = True
-    occ = snapshot(walls, explored)
-    frontiers = extract_frontiers(occ)
+    walls, explored, occ, frontiers = _corridor_explored_between(60, 140)
     robots = [[20, 90], [20, 110], [10, 100]]
     oracle, coscan = make_planner(cfg.planner), make_planner(compose(["planner=coscan"]).planner)
     oracle.reset(3)

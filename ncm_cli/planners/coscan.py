@@ -91,6 +91,22 @@ def geodesic_kmeans(
     return labels, centres
 
 
+def clusters_to_robots(robot_centre: np.ndarray, robots: np.ndarray, n: int) -> np.ndarray:
+    """(n,) cluster of each robot (-1: none) by optimal transport on the (R, k) robot-to-centre
+    cost of robots ``robots``: a Hungarian assignment, the cost tiled when robots outnumber clusters."""
+    k = robot_centre.shape[1]
+    tiled = np.tile(robot_centre, (1, -(-len(robots) // k)))
+    finite = np.isfinite(tiled)
+    # A stand-in for inf that the Hungarian solver accepts and never prefers.
+    big = (tiled[finite].max() + 1.0) * (len(robots) + 1) if finite.any() else 1.0
+    rows, cols = linear_sum_assignment(np.where(finite, tiled, big))
+    out = np.full(n, -1, dtype=np.int64)
+    for r, col in zip(rows, cols):
+        if finite[r, col]:
+            out[robots[r]] = col % k
+    return out
+
+
 class CoScanPlanner(ClassicalPlanner):
     name = "coscan"
 
@@ -140,15 +156,7 @@ class CoScanPlanner(ClassicalPlanner):
         self.last_centres = candidates[centres]
         self._previous_centre_cells = nodes[self.last_centres]
 
-        ot = cost[np.ix_(robots, candidates[centres])]
-        tiled = np.tile(ot, (1, -(-len(robots) // k)))
-        finite = np.isfinite(tiled)
-        # A stand-in for inf that the Hungarian solver accepts and never prefers.
-        big = (tiled[finite].max() + 1.0) * (len(robots) + 1) if finite.any() else 1.0
-        rows, cols = linear_sum_assignment(np.where(finite, tiled, big))
-        for r, col in zip(rows, cols):
-            if finite[r, col]:
-                self.last_clusters[robots[r]] = col % k
+        self.last_clusters = clusters_to_robots(cost[np.ix_(robots, candidates[centres])], robots, n)
 
         taken = np.zeros(m, dtype=bool)
         for c in range(k):

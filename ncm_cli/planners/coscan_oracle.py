@@ -24,13 +24,12 @@ from __future__ import annotations
 
 import numpy as np
 from omegaconf import DictConfig
-from scipy.optimize import linear_sum_assignment
 
 from ncm_cli.errors import NcmError
 from ncm_cli.geodesic import GeodesicOracle, GeodesicSettings
 from ncm_cli.planners.base import PlanningContext
 from ncm_cli.planners.classical import fill_unassigned, greedy_assign, robot_node_costs
-from ncm_cli.planners.coscan import CoScanPlanner, geodesic_kmeans
+from ncm_cli.planners.coscan import CoScanPlanner, clusters_to_robots, geodesic_kmeans
 from ncm_cli.types import OccupancyMap
 
 
@@ -112,15 +111,8 @@ class CoScanOraclePlanner(CoScanPlanner):
         self.last_labels = node_cluster.astype(np.int64)
         self.last_centres = np.zeros(0, dtype=np.int64)  # centres are area samples, not nodes
 
-        robot_centre = truth_oracle.matrix(ctx.robot_cells[robots], centre_cells)  # (R, k)
-        tiled = np.tile(robot_centre, (1, -(-len(robots) // k)))
-        finite = np.isfinite(tiled)
-        big = (tiled[finite].max() + 1.0) * (len(robots) + 1) if finite.any() else 1.0
-        rows, cols = linear_sum_assignment(np.where(finite, tiled, big))
-        self.last_clusters = np.full(n, -1, dtype=np.int64)
-        for r, col in zip(rows, cols):
-            if finite[r, col]:
-                self.last_clusters[robots[r]] = col % k
+        robot_centre = truth_oracle.matrix(ctx.robot_cells[robots], centre_cells)  # (R, k), on the true map
+        self.last_clusters = clusters_to_robots(robot_centre, robots, n)
 
         taken = np.zeros(m, dtype=bool)
         for c in range(k):
