@@ -82,3 +82,15 @@ def test_cli_prints_json_and_writes_markdown(tmp_path):
 
 def test_cli_names_a_directory_without_episodes_in_one_line(tmp_path):
     assert_one_line_error(ncm("compare", str(tmp_path / "nope")), "holds no episodes.csv")
+
+
+def test_two_candidates_are_compared_on_their_shared_episodes(tmp_path):
+    base = _run(tmp_path, "base", [_row("coscan", f"procedural:small:{i}", "small", 0, 100 + 10 * i) for i in range(4)])
+    a = _run(tmp_path, "a", [_row("ncm", f"procedural:small:{i}", "small", 0, 100 + 10 * i) for i in range(4)])
+    b = _run(tmp_path, "b", [_row("ncm", f"procedural:small:{i}", "small", 0, 90 + 9 * i) for i in range(3)])
+    result = compare_runs([base, a, b])
+    (d,) = result["differences"]
+    assert d["candidate"] == "b/ncm" and d["reference"] == "a/ncm" and d["episodes"] == 3
+    assert d["delta"] == pytest.approx(-0.1)
+    # b is a's episodes scaled by 0.9: the difference does not depend on which scenes are drawn.
+    assert d["delta_se"] == pytest.approx(0.0, abs=1e-12)

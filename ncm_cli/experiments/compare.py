@@ -16,8 +16,10 @@ and the same over all paired episodes (``all``: its ratio is of the overall mean
 maps weigh more, as in a table of mean steps over a map set).
 
 ``score_se`` is a bootstrap standard error of the score (episodes resampled in pairs within each
-bin, a fixed generator seed so the figure repeats): with five scenes a bin it is about 0.02,
-which is what separates two candidates and what does not.
+bin, a fixed generator seed so the figure repeats): with five scenes a bin it is about 0.03.
+Two candidates are better compared by their difference (``differences``: each candidate after
+the first minus the first, on the episodes both share), whose bootstrap resamples the episodes of
+both together, so that hard and easy scenes, which move both scores alike, cancel.
 """
 
 from __future__ import annotations
@@ -78,10 +80,37 @@ def compare_runs(run_dirs: list[Path], baseline: str = "coscan") -> dict:
                 candidates[f"{name}/{row['planner']}"].append(row)
     if not candidates:
         raise NcmError(f"the runs hold only '{baseline}' episodes: nothing to compare with it")
-    out = {"baseline": baseline, "candidates": []}
+    out = {"baseline": baseline, "candidates": [], "differences": []}
     for label, rows in candidates.items():
         out["candidates"].append(_compare_one(label, rows, base))
+    labels = list(candidates)
+    for label in labels[1:]:
+        out["differences"].append(_difference(label, candidates[label], labels[0], candidates[labels[0]], base))
     return out
+
+
+def _difference(label: str, rows: list[dict], ref_label: str, ref_rows: list[dict], base: dict[tuple, dict]) -> dict:
+    """Score of ``label`` minus score of ``ref_label`` on the episodes both share with the
+    baseline, with a bootstrap error that resamples those episodes jointly (within each bin), so
+    that what the scenes do to both candidates alike cancels."""
+    mine = {episode_key(r): r for r in rows}
+    theirs = {episode_key(r): r for r in ref_rows}
+    shared = defaultdict(list)  # size bin -> [(mine, theirs, baseline)]
+    for key, row in mine.items():
+        if key in theirs and key in base:
+            shared[str(row["size_bin"])].append((row, theirs[key], base[key]))
+    if not shared:
+        return {"candidate": label, "reference": ref_label, "episodes": 0, "delta": None, "delta_se": None}
+    steps = [np.array([[float(r["steps"]) for r in triple] for triple in shared[b]]) for b in sorted(shared)]
+    delta = float(np.mean([s[:, 0].mean() / s[:, 2].mean() - s[:, 1].mean() / s[:, 2].mean() for s in steps]))
+    rng = np.random.default_rng(_BOOTSTRAP_SEED)
+    samples = np.zeros(BOOTSTRAP_SAMPLES)
+    for s in steps:
+        pick = rng.integers(0, len(s), size=(BOOTSTRAP_SAMPLES, len(s)))
+        means = s[pick].mean(axis=1)  # (samples, 3)
+        samples += (means[:, 0] - means[:, 1]) / means[:, 2]
+    return {"candidate": label, "reference": ref_label, "episodes": int(sum(len(s) for s in steps)),
+            "delta": delta, "delta_se": float((samples / len(steps)).std(ddof=1))}
 
 
 def _compare_one(label: str, rows: list[dict], base: dict[tuple, dict]) -> dict:
@@ -179,5 +208,12 @@ def compare_markdown(result: dict) -> str:
                 f"| **all** | {a['episodes']} | {a['steps']:.1f} | {a['baseline_steps']:.1f} | {a['ratio']:.3f} "
                 f"| {a['coverage_pct']:.2f} | {a['coverage_gap_pt']:+.2f} | | | {a['complete']}/{a['episodes']} |"
             )
+        lines.append("")
+    if result.get("differences"):
+        lines += ["Score differences on the episodes both candidates share, resampled jointly:", "",
+                  "| candidate | minus | episodes | score difference |", "|---|---|---:|---:|"]
+        for d in result["differences"]:
+            diff = "n/a" if d["delta"] is None else f"{d['delta']:+.3f} ± {d['delta_se']:.3f}"
+            lines.append(f"| {d['candidate']} | {d['reference']} | {d['episodes']} | {diff} |")
         lines.append("")
     return "\n".join(lines)
