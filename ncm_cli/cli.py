@@ -329,6 +329,20 @@ def compare_command(
         Console(width=max(Console().width, 130)).print(Markdown(text))
 
 
+@app.command("plot")
+def plot_command(
+    run: Path = typer.Argument(..., help="A run directory of ncm train (metrics.csv) or ncm eval (episodes.csv)."),
+    overrides: Optional[List[str]] = OVERRIDES,
+) -> None:
+    """Draw a run's figures again from its files (training curve, coverage and per-bin figures)."""
+    from rich.console import Console
+
+    from ncm_cli.experiments.plots import replot
+
+    for path in replot(run, _compose(overrides), Console(stderr=True)):
+        typer.echo(f"wrote {path}")
+
+
 @app.command("replay")
 def replay_command(
     log: Path = typer.Argument(..., help="An episode log (.mcap) written by ncm eval."),

@@ -14,7 +14,7 @@ from PIL import Image
 
 from ncm_cli.config import compose
 from ncm_cli.experiments import plots
-from ncm_cli.experiments.evaluate import EPISODE_COLUMNS, curve_path, job_key, run_eval
+from ncm_cli.experiments.evaluate import EPISODE_COLUMNS, curve_path, job_key, run_eval, save_curve
 
 FAST = ["sim=grid", "log.mcap=false", "episode.max_steps_base=60", "episode.max_steps_per_m2=0"]
 
@@ -156,3 +156,29 @@ def test_training_draws_its_curve_at_each_checkpoint(tmp_path):
     first = (run / plots.TRAINING_FIGURE).read_bytes()
     train_cli(None, resume_dir=run, overrides=["train.updates=2"])
     assert (run / plots.TRAINING_FIGURE).read_bytes() != first  # redrawn with update 2
+
+
+def test_plot_redraws_a_training_run_and_an_eval_run_from_their_files(tmp_path):
+    from ncm_cli.experiments import runio
+    from tests.test_cli import assert_one_line_error
+
+    repo = Path(__file__).resolve().parents[1]
+    metrics = runio.read_csv(repo / "runs" / "train" / "ncm-default" / "metrics.csv")[:12]
+    train = tmp_path / "train"
+    train.mkdir()
+    runio.write_csv(train / "metrics.csv", metrics, list(metrics[0]))
+    proc = ncm("plot", str(train))
+    assert proc.returncode == 0, proc.stderr
+    assert_png(train / plots.TRAINING_FIGURE)
+
+    rows, curves = synthetic_eval()
+    run = tmp_path / "eval"
+    run.mkdir()
+    runio.write_csv(run / "episodes.csv", rows, list(rows[0]))
+    for row in rows:
+        save_curve(run, row, curves[job_key(row)])
+    proc = ncm("plot", str(run))
+    assert proc.returncode == 0, proc.stderr
+    for name in (plots.COVERAGE_FIGURE, plots.STEPS_FIGURE):
+        assert_png(run / name)
+    assert_one_line_error(ncm("plot", str(tmp_path)), "holds neither metrics.csv")

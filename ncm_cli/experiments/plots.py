@@ -406,3 +406,29 @@ def training_curve(run_dir: Path, rows: list[dict], cfg=None, console=None) -> l
     run_dir = Path(run_dir)
     return draw_safely("training curve", lambda: [training_figure(
         rows, run_dir / TRAINING_FIGURE, PlotSettings.from_cfg(cfg), title=f"Training curve of {run_dir.name}")], console)
+
+
+def replot(run_dir: Path, cfg=None, console=None) -> list[Path]:
+    """Draw a run's figures again from its files: ``metrics.csv`` (a training run) gives
+    ``training_curve.png``, ``episodes.csv`` (an eval run) the coverage and per-bin figures. For
+    runs from before a figure existed, or after changing ``plots.*`` settings."""
+    from ncm_cli.errors import NcmError
+    from ncm_cli.experiments import runio
+
+    run_dir = Path(run_dir)
+    drawn: list[Path] = []
+    if (run_dir / "metrics.csv").is_file():
+        rows = runio.read_csv(run_dir / "metrics.csv")
+        if not rows:
+            raise NcmError(f"{run_dir / 'metrics.csv'} holds no updates yet: nothing to draw")
+        drawn += training_curve(run_dir, rows, cfg, console)
+    if (run_dir / "episodes.csv").is_file():
+        from ncm_cli.experiments.evaluate import write_figures
+
+        rows = runio.read_csv(run_dir / "episodes.csv")
+        if not rows:
+            raise NcmError(f"{run_dir / 'episodes.csv'} holds no episodes yet: nothing to draw")
+        drawn += [path for _, path in write_figures(run_dir, rows, cfg, console)]
+    if not (run_dir / "metrics.csv").is_file() and not (run_dir / "episodes.csv").is_file():
+        raise NcmError(f"{run_dir} holds neither metrics.csv (ncm train) nor episodes.csv (ncm eval)")
+    return drawn
