@@ -81,6 +81,11 @@ def test_eval_writes_the_tables_and_resumes_without_rerunning(tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     assert {r["planner"] for r in summary["rows"]} == {"greedy", "coscan"}
     assert all(r["steps_change_pct_vs_best_other"] is not None for r in summary["rows"])
+    overall = {r["planner"]: r for r in summary["overall"]}
+    assert set(overall) == {"greedy", "coscan"}
+    for planner, entry in overall.items():
+        mine = [float(r["steps"]) for r in rows if r["planner"] == planner]
+        assert entry["episodes"] == len(mine) and entry["steps"] == pytest.approx(sum(mine) / len(mine))
     assert "| size bin | planner |" in (out / "summary.md").read_text()
     [started] = [json.loads(line) for line in (out / "environment.jsonl").read_text().splitlines()]
     assert started["host"] == host.host_label() and started["command"].startswith("ncm eval sim=grid")

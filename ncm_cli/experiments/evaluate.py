@@ -296,7 +296,9 @@ def summarise(rows: list[dict]) -> dict:
         {"scene": names[spec], "scene_spec": spec, "size_bin": size_bin, "planner": planner, **entry}
         for (spec, size_bin, planner), entry in sorted(per_scene.items(), key=lambda kv: (_natural(kv[0][0]), kv[0][2]))
     ]
-    return {"rows": table, "scenes": scenes, "episodes": len(rows)}
+    overall = compare_within({("all", p): e for p, e in group_means(rows, lambda r: str(r["planner"])).items()}, "scope")
+    return {"rows": table, "overall": [{k: v for k, v in r.items() if k != "scope"} for r in overall],
+            "scenes": scenes, "episodes": len(rows)}
 
 
 def _natural(text: str) -> list:
@@ -326,6 +328,14 @@ def summary_markdown(summary: dict, run_dir: Path | None = None, figures: list |
             f"| {r['size_bin']} | {r['planner']} | {r['episodes']} | {r['complete']} | {r['coverage_pct']:.1f} "
             f"| {r['steps']:.1f} | {change} | {r['plan_ms']:.1f} |"
         )
+    if summary.get("overall"):
+        lines += ["", "Over all scenes of the run (mean over every episode, so larger scenes weigh more):", "",
+                  "| planner | episodes | complete | coverage % | steps | change vs best other | plan ms |",
+                  "|---|---:|---:|---:|---:|---:|---:|"]
+        for r in summary["overall"]:
+            change = "" if r["steps_change_pct_vs_best_other"] is None else f"{r['steps_change_pct_vs_best_other']:+.1f}%"
+            lines.append(f"| {r['planner']} | {r['episodes']} | {r['complete']} | {r['coverage_pct']:.1f} "
+                         f"| {r['steps']:.1f} | {change} | {r['plan_ms']:.1f} |")
     lines += [
         "",
         "Per scene:",
