@@ -17,9 +17,10 @@ maps weigh more, as in a table of mean steps over a map set).
 
 ``score_se`` is a bootstrap standard error of the score (episodes resampled in pairs within each
 bin, a fixed generator seed so the figure repeats): with five scenes a bin it is about 0.03.
-Two candidates are better compared by their difference (``differences``: each candidate after
-the first minus the first, on the episodes both share), whose bootstrap resamples the episodes of
-both together, so that hard and easy scenes, which move both scores alike, cancel.
+Two candidates are compared by their difference (``differences``: each candidate after the
+first minus the first, on the episodes both share), whose bootstrap resamples the episodes of both
+together, so that what a scene does to both alike cancels. (On the model card's selection set
+that turned out no tighter than the scores' own errors: the noise there is the policies'.)
 """
 
 from __future__ import annotations
