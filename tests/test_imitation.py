@@ -10,7 +10,6 @@ from omegaconf import OmegaConf
 from ncm_cli.config import compose
 from ncm_cli.errors import NcmError
 from ncm_cli.experiments import runio
-from ncm_cli.ncm.model import Actor
 from ncm_cli.ncm.planner import actor_from_cfg
 from ncm_cli.ncm.io import model_payload
 from ncm_cli.train.checkpoint import read_checkpoint
