@@ -431,12 +431,15 @@ def bench_episode_command(
     robots: Optional[int] = typer.Option(
         None, "--robots", help="Team size; other than bench.robots: a large-team run on the grid (bench_team)."),
     as_json: bool = BENCH_JSON,
+    profile: Optional[Path] = typer.Option(
+        None, "--profile", help="Also run under cProfile: stats to this file, the top functions on stderr."),
 ) -> None:
     """End-to-end robot-steps per second and global planning ms per planner."""
-    from ncm_cli.experiments.bench import bench_episode_cli
+    from ncm_cli.experiments.bench import bench_episode_cli, profiled
 
     cfg = _compose(overrides)
-    bench_episode_cli(cfg, steps=steps, as_json=as_json, robots=robots)
+    run = lambda: bench_episode_cli(cfg, steps=steps, as_json=as_json, robots=robots)  # noqa: E731
+    run() if profile is None else profiled(run, profile)
 
 
 @bench_app.command("plan")

@@ -144,6 +144,19 @@ def test_bench_episode_json_has_the_figures():
     assert record["torch_cpu_capability"] == torch.backends.cpu.get_cpu_capability() != ""
 
 
+def test_bench_profile_writes_stats_and_prints_the_top_functions(tmp_path, capsys):
+    import pstats
+
+    from ncm_cli.experiments.bench import profiled
+
+    cfg = compose(["sim=grid", "planner=greedy", "log.mcap=false", "episode.max_steps_base=20", "episode.max_steps_per_m2=0"])
+    result = profiled(lambda: run_episode(cfg, "procedural:small:0", 0), tmp_path / "bench.prof")
+    assert result.steps == 20
+    stats = pstats.Stats(str(tmp_path / "bench.prof"))
+    assert any(name == "run_episode" for (_, _, name) in stats.stats)
+    assert "cumulative" in capsys.readouterr().err
+
+
 def test_sigterm_stops_eval_like_ctrl_c_and_says_how_to_resume(tmp_path):
     out = tmp_path / "run"
     # 30 episodes: far longer than the delay below, so the signal always lands mid-run. With one

@@ -2,7 +2,8 @@
 
 - ``bench sim``: simulator robot-steps per second per backend (random actions, depth included).
 - ``bench episode``: the whole loop (sim + mapping + planning) in robot-steps per second per
-  backend, and the global planning time of every classical planner. ``--robots N`` (other than
+  backend, and the global planning time of every classical planner; ``--profile x.prof`` runs
+  it under cProfile. ``--robots N`` (other than
   ``bench.robots``): the loop with a team of N on the grid backend and a scene sized for it
   (``bench_team``), as a ``robots_N`` record.
 
@@ -108,6 +109,24 @@ def bench_team_cli(cfg: DictConfig, robots: int, steps: int | None, as_json: boo
     result = {f"robots_{robots}": record}
     _emit(result, as_json, f"ncm bench episode: {scene}, {robots} robots, {steps} steps, grid backend")
     return result
+
+
+def profiled(run, path, top: int = 30):
+    """``run()`` under cProfile (profile before you optimise): the stats go to ``path`` (for
+    ``python -m pstats`` or snakeviz), the ``top`` functions by cumulative time to stderr. The
+    profiler slows Python-heavy code more than compiled code, so read shares, not speeds."""
+    import cProfile
+    import io
+    import pstats
+
+    profiler = cProfile.Profile()
+    try:
+        return profiler.runcall(run)
+    finally:
+        profiler.dump_stats(str(path))
+        text = io.StringIO()
+        pstats.Stats(profiler, stream=text).sort_stats("cumulative").print_stats(top)
+        sys.stderr.write(text.getvalue())
 
 
 def _emit(result: dict, as_json: bool, title: str) -> None:
