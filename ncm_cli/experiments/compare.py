@@ -32,7 +32,7 @@ import numpy as np
 
 from ncm_cli.errors import NcmError
 from ncm_cli.experiments import runio
-from ncm_cli.experiments.evaluate import BIN_ORDER
+from ncm_cli.experiments.evaluate import bin_sort_key
 
 BOOTSTRAP_SAMPLES = 2000
 _BOOTSTRAP_SEED = 20221201
@@ -123,7 +123,7 @@ def _compare_one(label: str, rows: list[dict], base: dict[tuple, dict]) -> dict:
             unpaired += 1
         else:
             pairs[str(row["size_bin"])].append((row, other))
-    bins = sorted(pairs, key=lambda b: (BIN_ORDER.index(b) if b in BIN_ORDER else 99, b))
+    bins = sorted(pairs, key=bin_sort_key)
     by_bin = []
     for b in bins:
         cand = [p[0] for p in pairs[b]]

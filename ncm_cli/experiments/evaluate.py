@@ -28,6 +28,11 @@ EPISODE_COLUMNS = [
     "steps_to_90", "steps_to_95", "overlap_ratio", "explored_m2", "plans", "scene_spec", "host",
 ]
 BIN_ORDER = ["small", "middle", "large", "mp3d-small", "mp3d-middle", "mp3d-large"]
+
+
+def bin_sort_key(size_bin: str) -> tuple:
+    """The paper's bin order, then any other bin by name (tables, figures and comparisons)."""
+    return (BIN_ORDER.index(size_bin) if size_bin in BIN_ORDER else len(BIN_ORDER), size_bin)
 CURVES_DIR = "curves"  # <run dir>/curves/<scene>_<planner>_s<seed>.npy: coverage (0-1) after each step
 CURVE_KEY = "coverage_curve"  # the per-step curve travels from a worker beside its row, not in episodes.csv
 LOG_KEY = "episode_log"  # (path under the run dir, bytes) of the MCAP log, from a worker that cannot write the run dir
@@ -289,7 +294,7 @@ def summarise(rows: list[dict]) -> dict:
     against the best other planner of the run in that bin (the layout of the paper's tables);
     and the same means per (scene, planner) under ``scenes``."""
     means = group_means(rows, lambda r: (str(r["size_bin"]), str(r["planner"])))
-    table = compare_within(means, "size_bin", lambda b: (BIN_ORDER.index(b) if b in BIN_ORDER else 99, b))
+    table = compare_within(means, "size_bin", bin_sort_key)
     names = {str(r.get("scene_spec") or r["scene"]): str(r["scene"]) for r in rows}
     per_scene = group_means(rows, lambda r: (str(r.get("scene_spec") or r["scene"]), str(r["size_bin"]), str(r["planner"])))
     scenes = [

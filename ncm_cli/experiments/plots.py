@@ -146,9 +146,9 @@ def _setup_words(rows: list[dict]) -> str:
 
 
 def _bin_order(bins) -> list[str]:
-    from ncm_cli.experiments.evaluate import BIN_ORDER
+    from ncm_cli.experiments.evaluate import bin_sort_key
 
-    return sorted(set(bins), key=lambda b: (BIN_ORDER.index(b) if b in BIN_ORDER else len(BIN_ORDER), b))
+    return sorted(set(bins), key=bin_sort_key)
 
 
 def padded(curves: list[np.ndarray], length: int | None = None) -> np.ndarray:
