@@ -329,6 +329,33 @@ def compare_command(
         Console(width=max(Console().width, 130)).print(Markdown(text))
 
 
+@app.command("table")
+def table_command(
+    runs: List[Path] = typer.Argument(..., help="Directories of ncm eval runs (their episodes.csv)."),
+    scenes: Optional[str] = typer.Option(None, "--scenes", help="Only episodes whose scene spec matches this shell pattern."),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", help="Also write the table as markdown here."),
+    as_json: bool = typer.Option(False, "--json", help="One JSON object on stdout instead of the table."),
+) -> None:
+    """The paper's Tables 1-2 layout from one or more eval runs: a row per planner, a column per
+    size bin and one over all episodes, mean steps (mean coverage) and completions."""
+    import json
+
+    from rich.console import Console
+    from rich.markdown import Markdown
+
+    from ncm_cli.experiments import runio
+    from ncm_cli.experiments.tables import paper_table, table_markdown
+
+    table = paper_table(list(runs), scenes)
+    text = table_markdown(table)
+    if out is not None:
+        runio.atomic_write_text(out, text)
+    if as_json:
+        sys.stdout.write(json.dumps(table) + "\n")
+    else:
+        Console(width=max(Console().width, 130)).print(Markdown(text))
+
+
 @app.command("plot")
 def plot_command(
     run: Path = typer.Argument(..., help="A run directory of ncm train (metrics.csv) or ncm eval (episodes.csv)."),

@@ -38,15 +38,17 @@ class GridGeometry:
 
     def world_to_cell(self, xy: np.ndarray) -> np.ndarray:
         xy = np.asarray(xy, dtype=np.float64)
-        col = np.floor((xy[..., 0] - self.origin[0]) / self.resolution)
-        row = np.floor((xy[..., 1] - self.origin[1]) / self.resolution)
-        return np.stack([row, col], axis=-1).astype(np.int64)
+        out = np.empty(xy.shape[:-1] + (2,), dtype=np.int64)  # np.stack costs more than the arithmetic here
+        out[..., 0] = np.floor((xy[..., 1] - self.origin[1]) / self.resolution)
+        out[..., 1] = np.floor((xy[..., 0] - self.origin[0]) / self.resolution)
+        return out
 
     def cell_to_world(self, cells: np.ndarray) -> np.ndarray:
         cells = np.asarray(cells, dtype=np.float64)
-        x = self.origin[0] + (cells[..., 1] + 0.5) * self.resolution
-        y = self.origin[1] + (cells[..., 0] + 0.5) * self.resolution
-        return np.stack([x, y], axis=-1)
+        out = np.empty(cells.shape[:-1] + (2,), dtype=np.float64)
+        out[..., 0] = self.origin[0] + (cells[..., 1] + 0.5) * self.resolution
+        out[..., 1] = self.origin[1] + (cells[..., 0] + 0.5) * self.resolution
+        return out
 
     def inside(self, cells: np.ndarray) -> np.ndarray:
         cells = np.asarray(cells)

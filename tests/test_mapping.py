@@ -297,3 +297,35 @@ def test_grid_backend_room_is_mapped_by_the_whole_stack():
     assert bumps <= 3
     assert mapper.overlap_ratio() > 0.0
 
+
+
+@pytest.mark.parametrize("clear_empty_rays", [True, False])
+def test_compiled_projection_gives_the_numpy_cells_exactly(clear_empty_rays):
+    """The compiled pass (``_project_compiled``) and the numpy reference agree bit for bit:
+    walls, a low obstacle, an overhang, teammates in view, and pixels with no return (0, inf, NaN)."""
+    pytest.importorskip("numba")
+    from ncm_cli.mapping import mapper as mapper_module
+
+    assert mapper_module._project_points_jit is not None
+    geom, heights = room(12.0, 10.0)
+    heights[:, 55] = 2.5
+    heights[30:34, 40:44] = 0.15  # below the obstacle band's top: a low obstacle
+    heights[60:64, 20:30] = 3.0
+    heights[54:58, 38:42] = ROBOT.height  # the body of the second robot, seen by the first
+    poses = np.array([[3.05, 5.02, 0.1], [4.0, 5.6, 0.3], [3.3, 3.9, -2.2], [6.4, 2.0, 1.9]])
+    depth = np.stack([render_depth(heights, geom, p, ROBOT.camera, step=0.02) for p in poses])
+    rng = np.random.default_rng(0)
+    for value in (0.0, np.inf, np.nan):
+        hole = rng.random(depth.shape) < 0.03
+        depth[hole] = value
+    cfg = OmegaConf.merge(CFG, {"clear_empty_rays": clear_empty_rays})
+    mapper = Mapper(geom, ROBOT, cfg)
+    for n in (1, len(poses)):
+        compiled = mapper._project_compiled(poses[:n], depth[:n])
+        reference = mapper._project_numpy(poses[:n], depth[:n])
+        for got, want in zip(compiled, reference):
+            assert got.dtype == want.dtype
+            np.testing.assert_array_equal(got, want)
+        assert len(compiled[0]) > 0 and len(compiled[2]) > 0
+    body = np.hypot(*(geom.cell_to_world(np.stack(np.unravel_index(compiled[0], geom.shape), 1)) - poses[1, :2]).T)
+    assert body.min() > ROBOT.radius  # the teammate's body was seen and left off the map

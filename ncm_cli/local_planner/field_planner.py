@@ -432,7 +432,10 @@ class LocalPlanner:
 
     def _to_map(self, field: _Field, flat: np.ndarray) -> np.ndarray:
         w = field.value.shape[1]
-        return np.stack([flat // w + field.window[0], flat % w + field.window[2]], axis=1).astype(np.int64)
+        out = np.empty((len(flat), 2), dtype=np.int64)
+        out[:, 0] = flat // w + field.window[0]
+        out[:, 1] = flat % w + field.window[2]
+        return out
 
     def _start_cell(self, field: _Field, robot) -> int | None:
         """Flat index where the robot joins the field: its own cell, or -- inside an obstacle's

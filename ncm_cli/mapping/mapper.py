@@ -242,6 +242,30 @@ class Mapper:
         return (flat, *(e[ok] for e in extra))
 
     def _project(self, poses: np.ndarray, depth: np.ndarray):
+        if _project_points_jit is not None:
+            return self._project_compiled(poses, depth)
+        return self._project_numpy(poses, depth)
+
+    def _project_compiled(self, poses: np.ndarray, depth: np.ndarray):
+        """``_project_numpy`` as one compiled pass (``_project_points_loop``): the same float32 and
+        float64 operations in the same order, so the same cells, in ~0.3 ms a step instead of ~2."""
+        z = np.ascontiguousarray(depth[:, self._r0 :: self.stride_r, self._c0 :: self.stride_c], dtype=np.float32)
+        g = self.geometry
+        inv = 1.0 / g.resolution
+        px, py = poses[:, 0].copy(), poses[:, 1].copy()
+        bearing = poses[:, 2:3] + self._col_angle[None, :]  # (N, C)
+        f32 = np.float32
+        return _project_points_jit(
+            z, self._range_per_z, self._down, self._left, np.cos(poses[:, 2]), np.sin(poses[:, 2]), px, py,
+            f32(self._mount), f32(self.max_depth), f32(self.h_min), f32(self.h_max), f32(self.free_stop),
+            f32(self.hit_push), bool(self.clear_empty_rays), self._ray_c, self._ray_sm,
+            (np.cos(bearing) * inv).astype(np.float32), (np.sin(bearing) * inv).astype(np.float32),
+            ((px - g.origin[0]) * inv).astype(np.float32), ((py - g.origin[1]) * inv).astype(np.float32),
+            float(g.origin[0]), float(g.origin[1]), float(g.resolution), g.shape[0], g.shape[1],
+            bool(self.ignore_bodies and len(poses) > 1), float(self._body_r2),
+        )
+
+    def _project_numpy(self, poses: np.ndarray, depth: np.ndarray):
         n = len(poses)
         z = depth[:, self._r0 :: self.stride_r, self._c0 :: self.stride_c].astype(np.float32, copy=False)
         z = np.where(np.isfinite(z), z, 0.0).astype(np.float32, copy=False)  # (N, R, C)
@@ -276,13 +300,6 @@ class Mapper:
         ci, si = cos_t[ri], sin_t[ri]
         wx = px[ri] + zi * (ci - li * si)
         wy = py[ri] + zi * (si + li * ci)
-        if self.ignore_bodies and n > 1:
-            # Hits on another robot's body (poses are shared) occlude the ray but are no map
-            # obstacle: see the module notes.
-            is_hit = is_hit & ~self._on_other_robot(wx, wy, ri, poses)
-        flat, ri, is_hit = self._cells_flat(wx, wy, ri, is_hit)
-        hit_idx, hit_robot = flat[is_hit], ri[is_hit]
-        floor_idx, floor_robot = flat[~is_hit], ri[~is_hit]
 
         # Ray samples in front of the visible end, in cell units straight away.
         g = self.geometry
@@ -299,7 +316,18 @@ class Mapper:
         take = (s <= end[:, self._ray_c]) & (row >= 0) & (row < h) & (col >= 0) & (col < w)
         ray_idx = (row * w + col)[take]
         ray_robot = np.broadcast_to(np.arange(n)[:, None], take.shape)[take]
+        return self._finish_projection(poses, n, wx, wy, ri, is_hit, ray_idx, ray_robot)
 
+    def _finish_projection(self, poses, n, wx, wy, ri, is_hit, ray_idx, ray_robot):
+        """The projected points (obstacle hits and unreached floor) and ray samples -> the cells
+        hit and the cells seen free, with the robot that saw each."""
+        if self.ignore_bodies and n > 1:
+            # Hits on another robot's body (poses are shared) occlude the ray but are no map
+            # obstacle: see the module notes.
+            is_hit = is_hit & ~self._on_other_robot(wx, wy, ri, poses)
+        flat, ri, is_hit = self._cells_flat(wx, wy, ri, is_hit)
+        hit_idx, hit_robot = flat[is_hit], ri[is_hit]
+        floor_idx, floor_robot = flat[~is_hit], ri[~is_hit]
         free_idx = np.concatenate([ray_idx, floor_idx])
         free_robot = np.concatenate([ray_robot, floor_robot])
         return hit_idx, hit_robot, free_idx, free_robot
@@ -354,6 +382,117 @@ def _on_other_robot_loop(wx, wy, ri, px, py, r2):
             k += 1
     return out
 
+
+def _project_points_loop(z, range_per_z, down, left, cos_t, sin_t, px, py, mount, max_depth, h_min, h_max,
+                         free_stop, hit_push, clear_empty_rays, ray_c, ray_sm, dcx, dcy, cx0, cy0,
+                         origin_x, origin_y, resolution, h, w, ignore_bodies, body_r2):
+    """``Mapper._project_numpy`` as loops (compiled with numba). Every quantity keeps the dtype
+    that numpy gives it there (float32 for depth-derived values, with the float settings rounded
+    to float32 as numpy does for a Python scalar, float64 for world coordinates), and the cells
+    come out in the same order."""
+    n, n_rows, n_cols = z.shape
+    n_rays = ray_c.shape[0]
+    zero = np.float32(0.0)
+    one = np.float32(1.0)
+    eps = np.float32(1e-6)
+    wx = np.empty(n * n_rows * n_cols, dtype=np.float64)
+    wy = np.empty(n * n_rows * n_cols, dtype=np.float64)
+    ri = np.empty(n * n_rows * n_cols, dtype=np.int64)
+    is_hit = np.empty(n * n_rows * n_cols, dtype=np.bool_)
+    ray_idx = np.empty(n * n_rays, dtype=np.int64)
+    ray_robot = np.empty(n * n_rays, dtype=np.int64)
+    end = np.empty(n_cols, dtype=np.float32)
+    n_pts = 0
+    n_ray = 0
+    for k in range(n):
+        # The visible end of every column: its nearest obstacle hit (or the empty-ray rule).
+        for c in range(n_cols):
+            hit_rng = np.float32(np.inf)
+            floor_max = zero
+            for r in range(n_rows):
+                zv = z[k, r, c]
+                if not np.isfinite(zv):
+                    zv = zero
+                rng = zv * range_per_z[c]
+                height = mount - zv * down[r]
+                if zv > zero and rng <= max_depth:
+                    if height >= h_min and height <= h_max:
+                        if rng < hit_rng:
+                            hit_rng = rng
+                    elif height < h_min and rng > floor_max:
+                        floor_max = rng
+            if np.isfinite(hit_rng):
+                end[c] = hit_rng - free_stop
+            elif clear_empty_rays:
+                end[c] = max_depth
+            else:
+                end[c] = floor_max
+        # Obstacle hits and the floor points that the rays miss, in the world.
+        for r in range(n_rows):
+            for c in range(n_cols):
+                zv = z[k, r, c]
+                if not np.isfinite(zv):
+                    zv = zero
+                rng = zv * range_per_z[c]
+                height = mount - zv * down[r]
+                if not (zv > zero and rng <= max_depth):
+                    continue
+                obstacle = height >= h_min and height <= h_max
+                if not (obstacle or (height < h_min and rng > end[c])):
+                    continue
+                zi = zv
+                if obstacle:
+                    zi = zv * (one + hit_push / (rng if rng > eps else eps))
+                li = np.float64(left[c])
+                zd = np.float64(zi)
+                wx[n_pts] = px[k] + zd * (cos_t[k] - li * sin_t[k])
+                wy[n_pts] = py[k] + zd * (sin_t[k] + li * cos_t[k])
+                ri[n_pts] = k
+                is_hit[n_pts] = obstacle
+                n_pts += 1
+        # Ray samples in front of the visible end, in cell units.
+        for m in range(n_rays):
+            s = ray_sm[m]
+            c = ray_c[m]
+            if not s <= end[c]:
+                continue
+            col = np.int64(np.floor(cx0[k] + s * dcx[k, c]))
+            row = np.int64(np.floor(cy0[k] + s * dcy[k, c]))
+            if row >= 0 and row < h and col >= 0 and col < w:
+                ray_idx[n_ray] = row * w + col
+                ray_robot[n_ray] = k
+                n_ray += 1
+    wx, wy, ri, is_hit = wx[:n_pts], wy[:n_pts], ri[:n_pts], is_hit[:n_pts]
+    if ignore_bodies:
+        is_hit &= ~_on_other_robot_jit(wx, wy, ri, px, py, body_r2)
+    # The points' cells (those on the map): hits, then the free ones after the ray samples.
+    hit_idx = np.empty(n_pts, dtype=np.int64)
+    hit_robot = np.empty(n_pts, dtype=np.int64)
+    free_idx = np.empty(n_ray + n_pts, dtype=np.int64)
+    free_robot = np.empty(n_ray + n_pts, dtype=np.int64)
+    free_idx[:n_ray] = ray_idx[:n_ray]
+    free_robot[:n_ray] = ray_robot[:n_ray]
+    n_hit = 0
+    n_free = n_ray
+    for p in range(n_pts):
+        col = np.int64(np.floor((wx[p] - origin_x) / resolution))
+        row = np.int64(np.floor((wy[p] - origin_y) / resolution))
+        if not (row >= 0 and row < h and col >= 0 and col < w):
+            continue
+        if is_hit[p]:
+            hit_idx[n_hit] = row * w + col
+            hit_robot[n_hit] = ri[p]
+            n_hit += 1
+        else:
+            free_idx[n_free] = row * w + col
+            free_robot[n_free] = ri[p]
+            n_free += 1
+    return hit_idx[:n_hit], hit_robot[:n_hit], free_idx[:n_free], free_robot[:n_free]
+
+
+_project_points_jit = (
+    numba.njit(cache=True, nogil=True, error_model="numpy")(_project_points_loop) if numba is not None else None
+)
 
 _on_other_robot_jit = (
     numba.njit(cache=True, nogil=True, error_model="numpy")(_on_other_robot_loop) if numba is not None else None
