@@ -104,9 +104,10 @@ def _cell(rows: list[dict]) -> dict:
 
 def table_markdown(table: dict) -> str:
     columns = table["columns"]
-    lines = [f"{table['robots']} robots, `sim={table['sim']}`, {table['episodes']} episodes: mean steps "
-             "(mean coverage); [k/n]: k of n episodes ended `complete`; bold: fewest steps among "
-             "the planners that completed every episode of the column.", "",
+    legend = (f"{table['robots']} robots, `sim={table['sim']}`, {table['episodes']} episodes: mean steps "
+              "(mean coverage); [k/n]: k of n episodes ended `complete`; bold: fewest steps among "
+              "the planners that completed every episode of the column.")
+    lines = [legend, "",
              "| planner | " + " | ".join(columns) + " |", "|---|" + "---:|" * len(columns)]
     for row in table["rows"]:
         out = []
