@@ -206,7 +206,7 @@ class Episode:
 
     def coverage(self) -> float:
         """Ground-truth open area seen so far, as a fraction (the loop's coverage)."""
-        return float((self.occ.open & self.truth).sum()) / self.truth_cells
+        return open_truth_cells(self.occ, self.truth) / self.truth_cells
 
     def close(self) -> None:
         self._loop.close()
@@ -215,6 +215,7 @@ class Episode:
         cfg, n, geometry, observer, planner = self.cfg, self.n, self.geometry, self.observer, self.planner
         truth, truth_cells, max_steps, planner_rng, seed = self.truth, self.truth_cells, self.max_steps, self.planner_rng, self.seed
         scene, cell_area = self.scene, geometry.resolution**2
+        scratch = np.empty(truth.shape, dtype=bool)  # the coverage count's work array, reused every step
         sim = make_simulator(cfg)
         # A decentralised planner (ANS-DeCen) also gets one map per robot, and each robot's local
         # planner drives on its own map; the fused map stays the team's map for coverage and the end.
@@ -343,7 +344,7 @@ class Episode:
                 path_length += float(moved.sum())
                 collisions += int(obs.bumped.sum())
                 still_steps = still_steps + 1 if (moved.max() < 1e-4 and turned.max() < 1e-4) else 0
-                coverage = float((occ.open & truth).sum()) / truth_cells
+                coverage = open_truth_cells(occ, truth, scratch) / truth_cells
                 coverage_curve.append(coverage)
                 for t in thresholds:
                     if first_reach[t] < 0 and coverage >= t:
@@ -370,7 +371,7 @@ class Episode:
             seed=int(seed),
             sim=str(cfg.sim.name),
             steps=step,
-            coverage=round(coverage_curve[-1] if coverage_curve else float((occ.open & truth).sum()) / truth_cells, 5),
+            coverage=round(coverage_curve[-1] if coverage_curve else open_truth_cells(occ, truth) / truth_cells, 5),
             done_reason=done_reason,
             plan_ms_mean=round(float(np.mean(plan_ms)) if plan_ms else 0.0, 3),
             plan_ms_p95=round(float(np.percentile(plan_ms, 95)) if plan_ms else 0.0, 3),
@@ -388,6 +389,15 @@ class Episode:
         self.result = result
         if observer is not None and hasattr(observer, "on_end"):
             observer.on_end(result, occ, frontiers)
+
+
+def open_truth_cells(occ: OccupancyMap, truth: np.ndarray, out: np.ndarray | None = None) -> int:
+    """Cells that are ground-truth open and mapped open (explored, not occupied): the coverage
+    count. Two in-place passes and a count instead of ``(occ.open & truth).sum()``, which builds
+    three map-sized temporaries and sums bytes, on every step of every episode."""
+    out = np.logical_and(occ.explored, truth, out=out)
+    np.greater(out, occ.occupied, out=out)  # for booleans a > b is a & ~b
+    return int(np.count_nonzero(out))
 
 
 def run_episode(cfg: DictConfig, scene_spec: str, seed: int, observer: EpisodeObserver | None = None) -> EpisodeResult:

@@ -71,11 +71,14 @@ class RolloutObserver:
         self.truth = resample_mask(ground_truth_open(scene, obs.poses), scene.geometry, occ.geometry)
         self.truth_cells = max(1, int(self.truth.sum()))
         self.area_m2 = self.truth_cells * occ.geometry.resolution**2
+        self._scratch = np.empty(self.truth.shape, dtype=bool)
         self._snapshot(occ, obs.poses, 0)
 
     def _snapshot(self, occ, poses, step) -> None:
+        from ncm_cli.episode.loop import open_truth_cells
+
         self.occ, self.poses, self.step = occ, poses, step
-        self.coverage = float((occ.open & self.truth).sum()) / self.truth_cells
+        self.coverage = open_truth_cells(occ, self.truth, self._scratch) / self.truth_cells
 
     def on_step(self, step, obs, occ, waypoints, metrics) -> None:
         self._snapshot(occ, obs.poses, step)
