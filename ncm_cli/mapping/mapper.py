@@ -1,6 +1,7 @@
 """Depth images + poses of every robot -> one fused occupancy grid (explored / occupied).
 
-Per robot and step (all robots are processed together, fully vectorised):
+Per robot and step (all robots in one compiled pass, ``_project_points_loop``; ``_project_numpy``
+is the same computation vectorised, the fallback without numba and the reference of the tests):
 
 - Pixels are subsampled (``pixel_stride_rows`` / ``pixel_stride_cols``) and back-projected with
   the pinhole model of ``CameraSpec`` (z-depth, focal = (W/2)/tan(hfov/2), row 0 at the top, the
@@ -248,7 +249,8 @@ class Mapper:
 
     def _project_compiled(self, poses: np.ndarray, depth: np.ndarray):
         """``_project_numpy`` as one compiled pass (``_project_points_loop``): the same float32 and
-        float64 operations in the same order, so the same cells, in ~0.3 ms a step instead of ~2."""
+        float64 operations in the same order, so the same cells: 0.7 ms a step instead of 2.7 with 3
+        robots on lab_ipa, 37 instead of 96 with 100 (docs/results.md#performance)."""
         z = np.ascontiguousarray(depth[:, self._r0 :: self.stride_r, self._c0 :: self.stride_c], dtype=np.float32)
         g = self.geometry
         inv = 1.0 / g.resolution
