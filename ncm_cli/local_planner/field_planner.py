@@ -399,20 +399,23 @@ class LocalPlanner:
         a0, a1, b0, b1 = max(0, lr - k), min(h, lr + k + 1), max(0, lc - k), min(w, lc + k + 1)
         if not sources.any():
             return False, False
-        labels, _ = ndimage.label(free, structure=np.ones((3, 3), dtype=bool))
-        ids = np.unique(labels[sources])
-        ids = ids[ids > 0]
+        labels, n_labels = ndimage.label(free, structure=np.ones((3, 3), dtype=bool))
+        # Membership by lookup table (label -> bool): np.isin's sort costs more than the test.
+        goal_side = np.zeros(n_labels + 1, dtype=bool)
+        goal_side[labels[sources]] = True
+        goal_side[0] = False
         patch = labels[a0:a1, b0:b1]
-        if np.isin(patch, ids).any():
+        if goal_side[patch].any():
             return True, False
         map_h, map_w = self.geometry.shape
         inner = [(window[0] > 0, labels[0, :]), (window[1] < map_h, labels[-1, :]),
                  (window[2] > 0, labels[:, 0]), (window[3] < map_w, labels[:, -1])]
         clipped = ((a0 == 0 and window[0] > 0) or (a1 == h and window[1] < map_h)
                    or (b0 == 0 and window[2] > 0) or (b1 == w and window[3] < map_w))
-        mine = np.unique(patch)
-        mine = mine[mine > 0]
-        touches = any(np.isin(edge, mine).any() for inside, edge in inner if inside)
+        mine = np.zeros(n_labels + 1, dtype=bool)
+        mine[patch] = True
+        mine[0] = False
+        touches = any(mine[edge].any() for inside, edge in inner if inside)
         return False, not (clipped or touches)
 
     @staticmethod
