@@ -192,3 +192,19 @@ def test_a_killed_worker_is_one_line_and_keeps_the_run_resumable(tmp_path):
     kill_a_worker(proc)
     assert f"resume with `ncm eval resume={out}`" in stderr_after_a_worker_died(proc)
     assert (out / "run.yaml").is_file()
+
+
+def test_coverage_count_is_the_open_cells_of_the_ground_truth():
+    import numpy as np
+
+    from ncm_cli.episode.loop import open_truth_cells
+    from ncm_cli.types import GridGeometry, OccupancyMap
+
+    rng = np.random.default_rng(3)
+    geometry = GridGeometry(shape=(37, 53), resolution=0.1, origin=(0.0, 0.0))
+    explored, occupied, truth = (rng.random(geometry.shape) < p for p in (0.6, 0.2, 0.7))
+    occ = OccupancyMap(geometry, explored, occupied)
+    want = int((explored & ~occupied & truth).sum())
+    scratch = np.ones(geometry.shape, dtype=bool)  # stale contents must not leak into the count
+    assert open_truth_cells(occ, truth) == want == open_truth_cells(occ, truth, scratch)
+    assert not occ.occupied[~occupied].any() and occ.explored.sum() == explored.sum()  # inputs untouched
