@@ -311,16 +311,21 @@ def compare_command(
 ) -> None:
     """Planners of one or more eval runs against a baseline on the same episodes: steps ratio
     per size bin, coverage gap, steps after 95 % coverage, and the mean ratio (the selection score)."""
+    from ncm_cli.experiments.compare import compare_markdown, compare_runs
+
+    result = compare_runs(list(runs), baseline)
+    _emit_report(result, compare_markdown(result), out, as_json)
+
+
+def _emit_report(result: dict, text: str, out: Optional[Path], as_json: bool) -> None:
+    """A report command's output: the markdown to ``out`` when given, then JSON or the rendered table."""
     import json
 
     from rich.console import Console
     from rich.markdown import Markdown
 
     from ncm_cli.experiments import runio
-    from ncm_cli.experiments.compare import compare_markdown, compare_runs
 
-    result = compare_runs(list(runs), baseline)
-    text = compare_markdown(result)
     if out is not None:
         runio.atomic_write_text(out, text)
     if as_json:
@@ -338,22 +343,10 @@ def table_command(
 ) -> None:
     """The paper's Tables 1-2 layout from one or more eval runs: a row per planner, a column per
     size bin and one over all episodes, mean steps (mean coverage) and completions."""
-    import json
-
-    from rich.console import Console
-    from rich.markdown import Markdown
-
-    from ncm_cli.experiments import runio
     from ncm_cli.experiments.tables import paper_table, table_markdown
 
     table = paper_table(list(runs), scenes)
-    text = table_markdown(table)
-    if out is not None:
-        runio.atomic_write_text(out, text)
-    if as_json:
-        sys.stdout.write(json.dumps(table) + "\n")
-    else:
-        Console(width=max(Console().width, 130)).print(Markdown(text))
+    _emit_report(table, table_markdown(table), out, as_json)
 
 
 @app.command("plot")

@@ -404,20 +404,28 @@ def _project_points_loop(z, range_per_z, down, left, cos_t, sin_t, px, py, mount
     ray_idx = np.empty(n * n_rays, dtype=np.int64)
     ray_robot = np.empty(n * n_rays, dtype=np.int64)
     end = np.empty(n_cols, dtype=np.float32)
+    depth = np.empty((n_rows, n_cols), dtype=np.float32)  # one robot's image: z (0 = no return),
+    ranges = np.empty((n_rows, n_cols), dtype=np.float32)  # planar range,
+    heights = np.empty((n_rows, n_cols), dtype=np.float32)  # height above the floor
     n_pts = 0
     n_ray = 0
     for k in range(n):
+        for r in range(n_rows):
+            for c in range(n_cols):
+                zv = z[k, r, c]
+                if not np.isfinite(zv):
+                    zv = zero
+                depth[r, c] = zv
+                ranges[r, c] = zv * range_per_z[c]
+                heights[r, c] = mount - zv * down[r]
         # The visible end of every column: its nearest obstacle hit (or the empty-ray rule).
         for c in range(n_cols):
             hit_rng = np.float32(np.inf)
             floor_max = zero
             for r in range(n_rows):
-                zv = z[k, r, c]
-                if not np.isfinite(zv):
-                    zv = zero
-                rng = zv * range_per_z[c]
-                height = mount - zv * down[r]
-                if zv > zero and rng <= max_depth:
+                rng = ranges[r, c]
+                height = heights[r, c]
+                if depth[r, c] > zero and rng <= max_depth:
                     if height >= h_min and height <= h_max:
                         if rng < hit_rng:
                             hit_rng = rng
@@ -432,11 +440,9 @@ def _project_points_loop(z, range_per_z, down, left, cos_t, sin_t, px, py, mount
         # Obstacle hits and the floor points that the rays miss, in the world.
         for r in range(n_rows):
             for c in range(n_cols):
-                zv = z[k, r, c]
-                if not np.isfinite(zv):
-                    zv = zero
-                rng = zv * range_per_z[c]
-                height = mount - zv * down[r]
+                zv = depth[r, c]
+                rng = ranges[r, c]
+                height = heights[r, c]
                 if not (zv > zero and rng <= max_depth):
                     continue
                 obstacle = height >= h_min and height <= h_max
