@@ -138,6 +138,17 @@ class OccupancyMap:
     def open(self) -> np.ndarray:
         return self.explored & ~self.occupied
 
+    def open_cells(self, within: np.ndarray | None = None, out: np.ndarray | None = None) -> int:
+        """How many cells are open (explored, not occupied), counting only those set in ``within``
+        when given (the coverage count on the ground truth). In place (``out``: a reusable bool
+        work array) instead of ``open`` and a byte sum, which cost map-sized temporaries every step."""
+        if within is None:
+            out = np.greater(self.explored, self.occupied, out=out)  # for booleans a > b is a & ~b
+        else:
+            out = np.logical_and(self.explored, within, out=out)
+            np.greater(out, self.occupied, out=out)
+        return int(np.count_nonzero(out))
+
 
 @dataclass(frozen=True)
 class FrontierSet:

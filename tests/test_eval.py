@@ -197,7 +197,6 @@ def test_a_killed_worker_is_one_line_and_keeps_the_run_resumable(tmp_path):
 def test_coverage_count_is_the_open_cells_of_the_ground_truth():
     import numpy as np
 
-    from ncm_cli.episode.loop import open_truth_cells
     from ncm_cli.types import GridGeometry, OccupancyMap
 
     rng = np.random.default_rng(3)
@@ -206,5 +205,5 @@ def test_coverage_count_is_the_open_cells_of_the_ground_truth():
     occ = OccupancyMap(geometry, explored, occupied)
     want = int((explored & ~occupied & truth).sum())
     scratch = np.ones(geometry.shape, dtype=bool)  # stale contents must not leak into the count
-    assert open_truth_cells(occ, truth) == want == open_truth_cells(occ, truth, scratch)
+    assert occ.open_cells(within=truth) == want == occ.open_cells(within=truth, out=scratch)
     assert not occ.occupied[~occupied].any() and occ.explored.sum() == explored.sum()  # inputs untouched

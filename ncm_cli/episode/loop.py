@@ -206,7 +206,7 @@ class Episode:
 
     def coverage(self) -> float:
         """Ground-truth open area seen so far, as a fraction (the loop's coverage)."""
-        return open_truth_cells(self.occ, self.truth) / self.truth_cells
+        return self.occ.open_cells(within=self.truth) / self.truth_cells
 
     def close(self) -> None:
         self._loop.close()
@@ -344,7 +344,7 @@ class Episode:
                 path_length += float(moved.sum())
                 collisions += int(obs.bumped.sum())
                 still_steps = still_steps + 1 if (moved.max() < 1e-4 and turned.max() < 1e-4) else 0
-                coverage = open_truth_cells(occ, truth, scratch) / truth_cells
+                coverage = occ.open_cells(within=truth, out=scratch) / truth_cells
                 coverage_curve.append(coverage)
                 for t in thresholds:
                     if first_reach[t] < 0 and coverage >= t:
@@ -371,7 +371,7 @@ class Episode:
             seed=int(seed),
             sim=str(cfg.sim.name),
             steps=step,
-            coverage=round(coverage_curve[-1] if coverage_curve else open_truth_cells(occ, truth) / truth_cells, 5),
+            coverage=round(coverage_curve[-1] if coverage_curve else occ.open_cells(within=truth) / truth_cells, 5),
             done_reason=done_reason,
             plan_ms_mean=round(float(np.mean(plan_ms)) if plan_ms else 0.0, 3),
             plan_ms_p95=round(float(np.percentile(plan_ms, 95)) if plan_ms else 0.0, 3),
@@ -382,22 +382,13 @@ class Episode:
             steps_to_90=first_reach.get(0.9, -1),
             steps_to_95=first_reach.get(0.95, -1),
             overlap_ratio=round(float(mapper.overlap_ratio()), 4),
-            explored_m2=round(float(occ.open.sum()) * cell_area, 2),
+            explored_m2=round(occ.open_cells() * cell_area, 2),
             plans=len(plan_ms),
             coverage_curve=coverage_curve,
         )
         self.result = result
         if observer is not None and hasattr(observer, "on_end"):
             observer.on_end(result, occ, frontiers)
-
-
-def open_truth_cells(occ: OccupancyMap, truth: np.ndarray, out: np.ndarray | None = None) -> int:
-    """Cells that are ground-truth open and mapped open (explored, not occupied): the coverage
-    count. Two in-place passes and a count instead of ``(occ.open & truth).sum()``, which builds
-    three map-sized temporaries and sums bytes, on every step of every episode."""
-    out = np.logical_and(occ.explored, truth, out=out)
-    np.greater(out, occ.occupied, out=out)  # for booleans a > b is a & ~b
-    return int(np.count_nonzero(out))
 
 
 def run_episode(cfg: DictConfig, scene_spec: str, seed: int, observer: EpisodeObserver | None = None) -> EpisodeResult:

@@ -302,7 +302,7 @@ class McapEpisodeLogger:
             "step": int(step),
             "time_s": round(step * self.dt, 6),
             "coverage": float(metrics.get("coverage", float("nan"))),
-            "explored_m2": round(float(np.count_nonzero(np.greater(occ.explored, occ.occupied))) * cell_area, 4),
+            "explored_m2": round(occ.open_cells() * cell_area, 4),
             "collisions": int(metrics.get("collisions", 0)),
             "bumped": [bool(b) for b in obs.bumped],
         }, ns)

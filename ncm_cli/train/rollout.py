@@ -75,10 +75,8 @@ class RolloutObserver:
         self._snapshot(occ, obs.poses, 0)
 
     def _snapshot(self, occ, poses, step) -> None:
-        from ncm_cli.episode.loop import open_truth_cells
-
         self.occ, self.poses, self.step = occ, poses, step
-        self.coverage = open_truth_cells(occ, self.truth, self._scratch) / self.truth_cells
+        self.coverage = occ.open_cells(within=self.truth, out=self._scratch) / self.truth_cells
 
     def on_step(self, step, obs, occ, waypoints, metrics) -> None:
         self._snapshot(occ, obs.poses, step)
