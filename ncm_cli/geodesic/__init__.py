@@ -1,4 +1,5 @@
-"""Geodesic distances on the fused map with the Fast Marching Method (scikit-fmm): see ``oracle.py``."""
+"""Geodesic distances on the fused map with the Fast Marching Method: ``oracle.py`` (the
+fields the planners read), ``marching.py`` (the compiled march, scikit-fmm's values bit for bit)."""
 
 from ncm_cli.geodesic.oracle import (  # noqa: F401
     disk,

@@ -1,4 +1,5 @@
-"""Geodesic distances on the fused map with the Fast Marching Method (scikit-fmm).
+"""Geodesic distances on the fused map with the Fast Marching Method (``marching.py``, the
+same values as scikit-fmm, which stays the fallback without numba).
 
 FMM fields dominate planning time, so the oracle
 - inflates obstacles once per map snapshot (unknown space counts as traversable, as in the
@@ -17,6 +18,7 @@ import numpy as np
 import skfmm
 from scipy import ndimage
 
+from ncm_cli.geodesic import marching
 from ncm_cli.types import OccupancyMap
 
 
@@ -37,12 +39,16 @@ def fmm_distance(traversable: np.ndarray, sources: np.ndarray, dx: float = 1.0, 
     if not sources.any():
         return np.full(traversable.shape, np.inf)
     free = traversable | sources
+    # One cell of slack: the band's edge is where the march stops, not a value it guarantees.
+    narrow = 0.0 if max_m is None else max_m + dx
+    if marching.available():
+        dist = marching.march(free, sources, dx=dx, order=2, narrow=narrow)
+        return np.full(traversable.shape, np.inf) if dist is None else dist
     phi = np.ones(traversable.shape, dtype=np.float64)
     phi[sources] = 0.0
     masked = np.ma.MaskedArray(phi, mask=~free)
     try:
-        # One cell of slack: the band's edge is where the march stops, not a value it guarantees.
-        dist = skfmm.distance(masked, dx=dx) if max_m is None else skfmm.distance(masked, dx=dx, narrow=max_m + dx)
+        dist = skfmm.distance(masked, dx=dx, narrow=narrow)
     except ValueError:  # no zero contour reachable inside the mask
         return np.full(traversable.shape, np.inf)
     out = np.asarray(np.ma.filled(dist, np.inf), dtype=np.float64)
