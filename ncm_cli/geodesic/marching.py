@@ -47,45 +47,48 @@ if numba is not None:
     _jit = numba.njit(cache=True, nogil=True, error_model="numpy")
     _inline = numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")  # helpers: no call or refcount overhead
 
+    # A binary min-heap of (key, cell) with each cell's slot in ``where``, so that a narrow cell's
+    # key can change in place. Sifts move a hole instead of swapping entries.
     @_inline
-    def _heap_up(keys, cells, where, k):
-        """Sift entry k up (a hole moves instead of swapping entries)."""
-        key = keys[k]
-        cell = cells[k]
-        while k > 0:
-            parent = (k - 1) >> 1
-            if key < keys[parent]:
-                keys[k] = keys[parent]
-                cells[k] = cells[parent]
-                where[cells[k]] = k
-                k = parent
-            else:
-                break
+    def _heap_place(keys, cells, where, k, key, cell):
         keys[k] = key
         cells[k] = cell
         where[cell] = k
 
     @_inline
-    def _heap_down(keys, cells, where, k, n):
-        """Sift entry k down within the first n entries."""
-        key = keys[k]
-        cell = cells[k]
+    def _heap_up(keys, cells, where, k, key, cell):
+        """Put (key, cell) at slot k or above it."""
+        while k > 0:
+            parent = (k - 1) >> 1
+            if not key < keys[parent]:
+                break
+            _heap_place(keys, cells, where, k, keys[parent], cells[parent])
+            k = parent
+        _heap_place(keys, cells, where, k, key, cell)
+
+    @_inline
+    def _heap_down(keys, cells, where, k, key, cell, n):
+        """Put (key, cell) at slot k or below it, within the first n slots."""
         while True:
             child = 2 * k + 1
             if child >= n:
                 break
             if child + 1 < n and keys[child + 1] < keys[child]:
                 child += 1
-            if keys[child] < key:
-                keys[k] = keys[child]
-                cells[k] = cells[child]
-                where[cells[k]] = k
-                k = child
-            else:
+            if not keys[child] < key:
                 break
-        keys[k] = key
-        cells[k] = cell
-        where[cell] = k
+            _heap_place(keys, cells, where, k, keys[child], cells[child])
+            k = child
+        _heap_place(keys, cells, where, k, key, cell)
+
+    @_inline
+    def _heap_set(keys, cells, where, cell, key, n):
+        """Change the key of a cell in the heap."""
+        k = where[cell]
+        if key < keys[k]:
+            _heap_up(keys, cells, where, k, key, cell)
+        else:
+            _heap_down(keys, cells, where, k, key, cell, n)
 
     @_inline
     def _coefficients(i, h, w, flag, value, order, idx2_r, idx2_c):
@@ -181,10 +184,7 @@ if numba is not None:
                 d = _update(i, h, w, flag, value, speed, travel, order, idx2_r, idx2_c)
                 flag[i] = NARROW
                 value[i] = d
-                keys[n] = abs(d)
-                cells[n] = i
-                where[i] = n
-                _heap_up(keys, cells, where, n)
+                _heap_up(keys, cells, where, n, abs(d), i)
                 n += 1
         if n_frozen == 0:
             return NO_SOURCE
@@ -199,10 +199,7 @@ if numba is not None:
                 cell = cells[0]
                 n -= 1
                 if n > 0:
-                    keys[0] = keys[n]
-                    cells[0] = cells[n]
-                    _heap_down(keys, cells, where, 0, n)
-                where[cell] = -1
+                    _heap_down(keys, cells, where, 0, keys[n], cells[n], n)
                 flag[cell] = FROZEN
                 batch[m] = cell
                 m += 1
@@ -225,19 +222,10 @@ if numba is not None:
                             if d != 0:
                                 value[nb] = d
                                 if f == NARROW:
-                                    p = where[nb]
-                                    old = keys[p]
-                                    keys[p] = abs(d)
-                                    if keys[p] < old:
-                                        _heap_up(keys, cells, where, p)
-                                    else:
-                                        _heap_down(keys, cells, where, p, n)
+                                    _heap_set(keys, cells, where, nb, abs(d), n)
                                 else:
                                     flag[nb] = NARROW
-                                    keys[n] = abs(d)
-                                    cells[n] = nb
-                                    where[nb] = n
-                                    _heap_up(keys, cells, where, n)
+                                    _heap_up(keys, cells, where, n, abs(d), nb)
                                     n += 1
                         if order == 2 and f == FROZEN:
                             # The cell beyond a frozen neighbour gains a second-order stencil.
@@ -248,13 +236,7 @@ if numba is not None:
                                     d = _update(nb2, h, w, flag, value, speed, travel, order, idx2_r, idx2_c)
                                     if d != 0:
                                         value[nb2] = d
-                                        p = where[nb2]
-                                        old = keys[p]
-                                        keys[p] = abs(d)
-                                        if keys[p] < old:
-                                            _heap_up(keys, cells, where, p)
-                                        else:
-                                            _heap_down(keys, cells, where, p, n)
+                                        _heap_set(keys, cells, where, nb2, abs(d), n)
         for i in range(size):
             if flag[i] != FROZEN:
                 value[i] = np.inf
