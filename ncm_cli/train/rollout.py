@@ -75,8 +75,12 @@ class RolloutObserver:
         self._snapshot(occ, obs.poses, 0)
 
     def _snapshot(self, occ, poses, step) -> None:
+        # The loop hands over a new map each step (the mapper copies), so the coverage can wait
+        # until a decision or the end asks for it: counted once a cycle instead of every step.
         self.occ, self.poses, self.step = occ, poses, step
-        self.coverage = occ.open_cells(within=self.truth, out=self._scratch) / self.truth_cells
+
+    def _coverage(self) -> float:
+        return self.occ.open_cells(within=self.truth, out=self._scratch) / self.truth_cells
 
     def on_step(self, step, obs, occ, waypoints, metrics) -> None:
         self._snapshot(occ, obs.poses, step)
@@ -84,12 +88,13 @@ class RolloutObserver:
     def on_plan(self, step, frontiers, assignment) -> None:
         maps, scalars = critic_obs(self.occ, self.truth, self._cells(self.poses), self.size)
         self.steps.append(int(step))
-        self.coverage_at.append(self.coverage)
+        self.coverage_at.append(self._coverage())
         self.maps.append(maps)
         self.scalars.append(scalars)
 
     def on_end(self, result, occ, frontiers) -> None:
         self._snapshot(occ, self.poses, int(result.steps))
+        self.coverage = self._coverage()
         self.final = critic_obs(occ, self.truth, self._cells(self.poses), self.size)
 
 
