@@ -2,8 +2,9 @@
 
 Every FMM field of the loop (the local planner's travel-time fields, the geodesic oracle's
 distance fields) went through scikit-fmm, whose general N-d marcher and Python wrapper (masked
-arrays in and out, a 64-bit flag array per call) take 1.2-1.7x as long as this module on the
-grids the loop marches (A/B figures: docs/results.md#performance). This module marches the same scheme, on 2-D grids only, in numba:
+arrays in and out, a 64-bit flag array per call) take 1.1-1.8x as long as this module on grids
+of the loop's sizes (docs/results.md#performance has the A/B figures, of the march and of the
+loop). This module marches the same scheme, on 2-D grids only, in numba:
 
 - Sethian's FMM: the sources frozen at 0; the band seeded from the cells next to them; then the
   smallest tentative value frozen, *together with every other cell of exactly that value*, and
