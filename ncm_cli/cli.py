@@ -525,7 +525,10 @@ def main(argv: Optional[List[str]] = None) -> None:
             sys.exit(0)
         typer.echo(f"ncm: error: {exc.format_message()}", err=True)
         sys.exit(EXIT_BAD_INPUT if exc.exit_code in (0, 1, 2) else exc.exit_code)
-    except (typer.Abort, KeyboardInterrupt):
+    except BaseException as exc:
+        # Ctrl-C, SIGTERM, or an error a C extension raised because the interrupt landed inside it.
+        if not (isinstance(exc, typer.Abort) or stop.is_interrupt(exc)):
+            raise
         signal.signal(signal.SIGTERM, signal.SIG_DFL)
         typer.echo("ncm: interrupted", err=True)
         sys.exit(130)

@@ -3,7 +3,10 @@
 The signal handler raises KeyboardInterrupt wherever the main thread is. If that happens inside
 code that swallows exceptions (a ``__del__`` run by the garbage collector, a C extension that
 clears errors), the interrupt is gone and the run would go on to its end. The flag set here
-outlives it, and the episode loop raises the interrupt again at its next step.
+outlives it, and the episode loop raises the interrupt again at its next step. If it happens
+inside a C extension's callback into Python (numba's dispatcher unpickling a constant), the
+extension raises its own error with the interrupt as the cause: ``is_interrupt`` tells such an
+error from a real one.
 """
 
 from __future__ import annotations
@@ -24,3 +27,14 @@ def clear() -> None:
 def raise_if_requested() -> None:
     if _requested:
         raise KeyboardInterrupt
+
+
+def is_interrupt(exc: BaseException | None) -> bool:
+    """``exc`` is a KeyboardInterrupt or was raised because of one (its cause or context chain)."""
+    seen: set[int] = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False

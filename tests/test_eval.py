@@ -171,6 +171,45 @@ def test_sigterm_stops_eval_like_ctrl_c_and_says_how_to_resume(tmp_path):
     assert len(kept) < 30  # it stopped early, and what finished was kept
 
 
+def test_an_interrupt_that_a_c_extension_wrapped_still_stops_like_ctrl_c(tmp_path, monkeypatch, capsys):
+    """A SIGTERM that lands in a C extension's callback into Python (numba's dispatcher
+    unpickling a constant) comes back as that extension's SystemError, caused by the
+    KeyboardInterrupt: the run must still stop with the resume line and exit 130, no traceback."""
+    import signal
+
+    import ncm_cli.episode
+    from ncm_cli import cli
+
+    real = ncm_cli.episode.run_episode
+    calls = []
+
+    def episode_then_interrupted(cfg, spec, seed, *args, **kwargs):
+        calls.append(seed)
+        if len(calls) == 1:
+            return real(cfg, spec, seed, *args, **kwargs)
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as exc:
+            raise SystemError("CPUDispatcher(<function _loop>) returned a result with an exception set") from exc
+
+    monkeypatch.setattr(ncm_cli.episode, "run_episode", episode_then_interrupted)  # evaluate imports it per episode
+    out = tmp_path / "run"
+    handler = signal.getsignal(signal.SIGTERM)
+    try:
+        with pytest.raises(SystemExit) as exit_info:
+            cli.main(["eval", "sim=grid", "planner=greedy", "scene=procedural:small:0", "--episodes", "3", "--jobs", "1",
+                      "log.mcap=false", "episode.max_steps_base=30", "episode.max_steps_per_m2=0", "--out", str(out)])
+    finally:
+        signal.signal(signal.SIGTERM, handler)
+    captured = capsys.readouterr()
+    assert exit_info.value.code == 130
+    err = captured.err.replace("\n", "")
+    assert "1 episode(s) kept" in err and f"resume with `ncm eval resume={out}`" in err
+    assert "Traceback" not in err  # exit 130 comes only from the interrupt handler of main()
+    assert len((out / "episodes.csv").read_text().splitlines()) == 2  # the finished episode is on disk
+    assert stop.is_interrupt(SystemError("x")) is False
+
+
 def test_a_stop_request_that_was_swallowed_still_ends_the_episode():
     """SIGTERM raises KeyboardInterrupt wherever the main thread is; where code swallows it, the
     flag it also sets stops the episode at its next step instead of letting the run go on."""

@@ -16,6 +16,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
+from ncm_cli import stop
 from ncm_cli.config import to_yaml
 from ncm_cli.errors import NcmError, RunAborted
 from ncm_cli.experiments import executors, runio
@@ -222,13 +223,15 @@ def _run_jobs(executor, jobs: list, rows: list[dict], run_dir: Path, episodes_cs
             for _, row in executor.imap_unordered(_episode_job, args, on_start=started):
                 record(row)
                 progress.advance(task)
-    except KeyboardInterrupt:
-        console.print(f"interrupted: {len(rows)} episode(s) kept; resume with `{hint}`")
-        raise
     except BrokenProcessPool as exc:
         died = (f"an episode's Ray worker was lost ({exc.what})" if isinstance(exc, executors.WorkerLost)
                 else "an episode worker process died (killed, or out of memory?)")
         raise RunAborted(f"{died}; {len(rows)} episode(s) kept: resume with `{hint}`") from None
+    except BaseException as exc:
+        if not stop.is_interrupt(exc):
+            raise
+        console.print(f"interrupted: {len(rows)} episode(s) kept; resume with `{hint}`")
+        raise KeyboardInterrupt from exc
 
 
 def write_figures(run_dir: Path, rows: list[dict], cfg: DictConfig, console=None) -> list[tuple[str, Path]]:

@@ -22,6 +22,7 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
+from ncm_cli import stop
 from ncm_cli.config import compose, to_yaml
 from ncm_cli.episode import check_episode_config
 from ncm_cli.errors import NcmError, RunAborted
@@ -226,13 +227,6 @@ class Trainer:
                         # Model selection compares fixed snapshots, so they must outlive model.pt.
                         self.policy.save_model(self.run_dir / snapshot_name(update))
                     progress.console.print(_line(row))
-        except KeyboardInterrupt:
-            interrupted = True
-            console.print(
-                f"interrupted after update {self.counters['update']}; continue with "
-                f"`ncm train resume={self.run_dir}` (from the last checkpoint)"
-            )
-            raise
         except BrokenProcessPool:
             interrupted = True  # the pool is unusable: end the surviving workers, do not wait
             warm = int(self.counters.get("warmstart_iteration", 0))
@@ -245,6 +239,15 @@ class Trainer:
             raise RunAborted(
                 f"{died}; the checkpoint holds {held}: continue with `ncm train resume={self.run_dir}`"
             ) from None
+        except BaseException as exc:
+            if not stop.is_interrupt(exc):
+                raise
+            interrupted = True
+            console.print(
+                f"interrupted after update {self.counters['update']}; continue with "
+                f"`ncm train resume={self.run_dir}` (from the last checkpoint)"
+            )
+            raise KeyboardInterrupt from exc
         finally:
             pool.close(now=interrupted)
         console.print(f"wrote {self.run_dir / METRICS_FILE}, {self.run_dir / CHECKPOINT_FILE}, {self.run_dir / 'model.pt'}")
