@@ -25,8 +25,8 @@ def test_planners_of_several_runs_share_one_table_in_the_papers_order(tmp_path):
         _row("ncm", "procedural:large:1", "large", 0, 800),
     ])
     learned = _run(tmp_path, "learned", [
-        _row("ans_cen", "procedural:small:1", "small", 0, 80),  # fewer steps, but below: not complete
-        _cap(_row("ans_cen", "procedural:large:1", "large", 0, 4000), 0.40),
+        _row("ans-cen", "procedural:small:1", "small", 0, 80),  # fewer steps, but below: not complete
+        _cap(_row("ans-cen", "procedural:large:1", "large", 0, 4000), 0.40),
     ])
     table = paper_table([classical, learned])
     assert table["columns"] == ["small", "large", "all"]
@@ -72,3 +72,12 @@ def test_cli_writes_json_and_markdown_and_names_bad_input_in_one_line(tmp_path):
     assert "| CoScan | **100.0** (99.5 %) | **100.0** (99.5 %) |" in (tmp_path / "t.md").read_text()
     assert_one_line_error(ncm("table", str(tmp_path / "nope")), "holds no episodes.csv")
     assert_one_line_error(ncm("table", str(run), "--scenes", "ipa*"), "no episodes matching --scenes")
+
+
+@pytest.mark.parametrize("planner", ["greedy", "voronoi", "mtsp", "coscan", "ans_cen", "ans_decen", "ncm"])
+def test_every_paper_planner_is_named_by_the_label_its_episodes_carry(planner):
+    from ncm_cli.config import compose
+    from ncm_cli.experiments.tables import PAPER_NAMES
+    from ncm_cli.planners.registry import planner_label
+
+    assert planner_label(compose([f"planner={planner}"]).planner) in PAPER_NAMES

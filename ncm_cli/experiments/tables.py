@@ -34,8 +34,8 @@ PAPER_NAMES = {
     "voronoi": "VorSEG",
     "mtsp": "mTSP",
     "coscan": "CoScan",
-    "ans_cen": "ANS-Cen",
-    "ans_decen": "ANS-DeCen",
+    "ans-cen": "ANS-Cen",  # the planner labels of episodes.csv (planner_label), not config names
+    "ans-decen": "ANS-DeCen",
     "ncm": "NeuralCoMapping",
 }
 ALL = "all"
