@@ -72,18 +72,18 @@ class RolloutObserver:
         self.truth_cells = max(1, int(self.truth.sum()))
         self.area_m2 = self.truth_cells * occ.geometry.resolution**2
         self._scratch = np.empty(self.truth.shape, dtype=bool)
-        self._snapshot(occ, obs.poses, 0)
+        self._snapshot(occ, obs.poses)
 
-    def _snapshot(self, occ, poses, step) -> None:
+    def _snapshot(self, occ, poses) -> None:
         # The loop hands over a new map each step (the mapper copies), so the coverage can wait
         # until a decision or the end asks for it: counted once a cycle instead of every step.
-        self.occ, self.poses, self.step = occ, poses, step
+        self.occ, self.poses = occ, poses
 
     def _coverage(self) -> float:
         return self.occ.open_cells(within=self.truth, out=self._scratch) / self.truth_cells
 
     def on_step(self, step, obs, occ, waypoints, metrics) -> None:
-        self._snapshot(occ, obs.poses, step)
+        self._snapshot(occ, obs.poses)
 
     def on_plan(self, step, frontiers, assignment) -> None:
         maps, scalars = critic_obs(self.occ, self.truth, self._cells(self.poses), self.size)
@@ -93,7 +93,7 @@ class RolloutObserver:
         self.scalars.append(scalars)
 
     def on_end(self, result, occ, frontiers) -> None:
-        self._snapshot(occ, self.poses, int(result.steps))
+        self._snapshot(occ, self.poses)
         self.coverage = self._coverage()
         self.final = critic_obs(occ, self.truth, self._cells(self.poses), self.size)
 
