@@ -33,6 +33,30 @@ def test_config_tree_is_found_and_has_the_groups():
     assert {"greedy", "voronoi", "mtsp", "coscan"} <= set(group_choices("planner"))
 
 
+def _uncommented_keys(path) -> list[str]:
+    """Keys of a config file with neither a comment on their line nor a comment line right above."""
+    lines = path.read_text().splitlines()
+    bare = []
+    for i, line in enumerate(lines):
+        key = line.split("#", 1)[0]
+        stripped = key.strip()
+        if not stripped or stripped.startswith("-") or ":" not in stripped or line.lstrip().startswith("#"):
+            continue
+        name = stripped.split(":", 1)[0]
+        if name == "defaults" or not name.replace("_", "").replace("-", "").isalnum():
+            continue
+        above = lines[i - 1].strip() if i > 0 else ""
+        if "#" not in line and not above.startswith("#"):
+            bare.append(f"{path.name}:{i + 1}: {name}")
+    return bare
+
+
+def test_every_config_key_carries_a_comment():
+    # The project's rule: configs are the single home of parameters, each key with a short comment.
+    bare = [entry for path in sorted(config_dir().rglob("*.yaml")) for entry in _uncommented_keys(path)]
+    assert not bare, "config keys without a comment:\n" + "\n".join(bare)
+
+
 def test_overrides_reach_the_composed_config():
     cfg = compose(["robots=9", "sim=grid", "seed=3", "planner=mtsp", "planner.obstacle_resistance=false"])
     assert cfg.robots == 9 and cfg.seed == 3

@@ -4,7 +4,7 @@ turn_hold_deg: 90.0         # a turning robot keeps its direction while the wayp
 bump_window_steps: 10       # stuck: this many bumps ...
 bumps_to_recover: 3         #   ... within this many steps
 no_progress_steps: 40       # or: less than no_progress_m net motion over this many steps of mostly forward moves
-no_progress_m: 0.15
+no_progress_m: 0.15         # ... (metres)
 recovery_turn_deg: 90.0     # escape: turn away this much ...
 recovery_forward_steps: 4   #   ... then drive this many forward steps (there is no reverse action)
 waypoint_jump_m: 0.6        # a waypoint moving this far in one step means a new goal: progress is measured afresh

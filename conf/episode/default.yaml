@@ -13,4 +13,4 @@ frontier_reachability: known  # known: a frontier counts only if a robot can get
                               #   are dropped, and the map is complete without them.
                               # optimistic: a finite geodesic through unknown space is enough (the behaviour
                               #   of runs made before this key existed)
-min_replan_interval_steps: 5   # event-driven replans come at least this many steps after the last plan (1 s of sim time)
+min_replan_interval_steps: 5   # event-driven replans come at least this many steps after the last plan (0.25 s of simulated time at 0.05 s a step)

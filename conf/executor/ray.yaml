@@ -1,6 +1,6 @@
 # Every episode (and training rollout) as one Ray task (`pip install -e ".[ray]"`, docs/cluster.md).
 # Results are the same as with executor=process: an episode depends only on its config, scene and seed.
-name: ray
+name: ray               # executor=ray
 address: null           # an existing cluster: auto (the one `ray start --head` started on this machine,
                         # or $RAY_ADDRESS), host:6379 or ray://host:10001; null: start a private local Ray
                         # with `jobs` (train.workers) CPUs, shut down when the command ends

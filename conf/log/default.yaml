@@ -12,16 +12,16 @@ trajectory_min_step_m: 0.1  # trajectory lines (sent with each map) keep a pose 
 compression: zstd          # chunk compression: zstd | lz4 | none
 chunk_size_kb: 512         # uncompressed chunk size; a killed run loses at most the chunk being filled
 colors:                    # RGBA 0-255 of the map Grid cells
-  unknown: [0, 0, 0, 0]
-  free: [222, 226, 230, 255]
-  occupied: [52, 58, 64, 255]
-  frontier: [255, 193, 7, 255]
-  ground_truth_wall: [120, 120, 120, 90]
+  unknown: [0, 0, 0, 0]    # not yet seen (transparent)
+  free: [222, 226, 230, 255] # explored, open
+  occupied: [52, 58, 64, 255] # explored, obstacle
+  frontier: [255, 193, 7, 255] # frontier cells
+  ground_truth_wall: [120, 120, 120, 90] # the scene's walls, faint under the map
 # One colour per robot (cycled), shared by Foxglove markers and replay figures (matplotlib tab10).
 robot_colors: ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf"]
 render:                    # `ncm replay --png / --video`
-  dpi: 110
+  dpi: 110                 # pixels per inch of PNG frames
   figure_inches: 7.0       # longer side of the figure
-  fps: 20
+  fps: 20                  # frames per second of the video
   frame_every_steps: 5     # one video frame per this many steps (the last step is always a frame)
   max_frames: 600          # the frame step grows so that a video never has more frames than this

@@ -5,9 +5,9 @@ plan_every: 25                # steps per planning cycle (global planning)
 # Local planner: FMM from the goal with the obstacle-resistant cost
 #   D_r <- D_r / (eps + min(tau, D_o) * lambda_o)   (D_o: distance to obstacles, cells)
 obstacle_resistance: true     # `planner.obstacle_resistance=false` is the paper's ablation
-resistance_eps: 0.001
-resistance_tau: 4.0
-resistance_lambda_o: 0.25
+resistance_eps: 0.001         # eps: keeps the divisor positive at walls
+resistance_tau: 4.0           # tau: cells beyond which clearance stops mattering
+resistance_lambda_o: 0.25     # lambda_o: weight of the clearance
 local_inflate_extra_m: 0.05   # obstacles grow by robot radius + this (half a cell: the obstacle may fill its cell)
 local_inflate_tight_extra_m: -0.05  # fallback margin (radius + this) for goals behind a door too tight for the full one
 local_lookahead_m: 0.5        # the waypoint lies this far along the descent (or nearer, if a corner hides it)

@@ -5,7 +5,7 @@ defaults:
 # ANS-Cen (paper section 5.2): one Active Neural SLAM global policy sees the fused map with every
 # robot's position and trajectory and outputs all N goals (a Gaussian over 2N numbers). A model
 # fits the team size it was trained for. See ncm_cli/ans/ and docs/ans.md.
-name: ans_cen
+name: ans_cen             # the planner registry key (planner=ans_cen)
 label: ans-cen              # results and logs (a label may not hold '_': it names log files)
 checkpoint: null          # a model file (model.pt / checkpoint.pt) or an `ncm train` run dir;
                           # null: the bundled ncm_cli/ans/models/ans_cen_default.pt
@@ -38,9 +38,9 @@ log_std_init: 0.0         # initial log standard deviation of the Gaussian (a le
 # the ANS release's PPO hyper-parameters (the network has its own critic head, so lr_critic and
 # the privileged critic are not used).
 train_defaults:
-  lr_actor: 2.5e-5
-  epochs: 4
-  clip: 0.2
-  ent_coef: 0.001
-  vf_coef: 0.5
-  gamma: 0.99
+  lr_actor: 2.5e-5        # Adam learning rate (actor and its critic head)
+  epochs: 4               # passes over each update's samples
+  clip: 0.2               # PPO ratio clip
+  ent_coef: 0.001         # entropy bonus weight
+  vf_coef: 0.5            # value loss weight
+  gamma: 0.99             # discount per decision (one plan)

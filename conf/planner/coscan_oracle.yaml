@@ -5,7 +5,7 @@ defaults:
   - coscan
   - _self_
 
-name: coscan_oracle
+name: coscan_oracle       # the planner's name (planner=coscan_oracle); its label unless `label` is set
 label: coscan-oracle      # tables and log files (a label may not hold "_")
 oracle_sample_m: 0.5      # the unexplored ground truth is clustered on a lattice of this spacing
 oracle_downsample: 2      # map cells per side of the ground-truth distance grid (2 = 20 cm, the planning grid; 3 leaks through thin walls)

@@ -3,7 +3,7 @@ defaults:
   - _self_
 
 # NeuralCoMapping (CVPR 2022): mGNN affinity + Sinkhorn assignment. See ncm_cli/ncm/.
-name: ncm
+name: ncm                 # the planner's name (planner=ncm); its label unless `label` is set
 checkpoint: null          # a model file (model.pt / checkpoint.pt) or a `ncm train` run dir;
                           # null: the bundled ncm_cli/ncm/models/ncm_default.pt
 affinity: neural          # neural: the mGNN's robot->frontier edge logits (the paper);
@@ -65,12 +65,12 @@ dustbin_init: 1.0         # initial (learnable) dustbin score; the geodesic abla
 
 # `ncm bench plan` (ncm_cli/ncm/bench.py): a synthetic snapshot with this many frontier nodes.
 bench:
-  scene: procedural:mp3d-large:0
-  robots: 3
-  frontiers: 300
+  scene: procedural:mp3d-large:0 # the scene the snapshot is cut from
+  robots: 3               # robots in the graph
+  frontiers: 300          # frontier nodes in the graph
   history_cycles: 20      # past planning cycles (3 history robots + 3 goals each, before dedup)
   explore_radius_m: 3.0   # the map is explored in discs of this radius around random free points
-  repeats: 10
+  repeats: 10             # timed plans; the figure is their median
   large_map:              # `large_map` in the output: office_g's size, late in an episode
     scene: ../shared/scenes/ipa/office_g.yaml  # 2,862 m2 open; relative to the working directory,
                           # like the eval scenes (null: leave the case out)
@@ -78,4 +78,4 @@ bench:
     frontiers: 150        # at most this many frontier nodes (the real episode: 70-180 mid-episode)
     history_cycles: 1200  # about 3,600 history robots + 3,600 goals before the cap (the real seed-0
                           # episode had 1,300 + 1,800 a third of the way through)
-    repeats: 5
+    repeats: 5            # timed plans of the large case

@@ -2,9 +2,9 @@
 name: pybullet
 gui: false                # PyBullet's GUI window (where a display exists)
 time_step_s: 0.05         # simulated duration of one action
-physics_hz: 240
+physics_hz: 240           # physics substeps per simulated second (time_step_s x this per action)
 wall_merge: true          # merge wall cells into few faces so large maps load fast
-render_depth: true
+render_depth: true        # false: observations carry no depth (timing motion alone; an episode needs depth)
 robot_mass_kg: 6.3        # TurtleBot 2 base
 friction: 0.5             # robot-wall / robot-robot contact friction (the ground is frictionless)
 bump_tolerance_m: 0.01    # a step ends this far off its commanded position: bumped

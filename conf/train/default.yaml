@@ -32,22 +32,22 @@ warmstart_lr: 1.0e-3          # actor learning rate while imitating (the critic 
 
 # Reward per planning cycle: reward_step x steps in the cycle + reward_area x new open m2
 # (ground-truth-masked coverage increase x ground-truth open area).
-reward_step: -0.015
-reward_area: 0.005
+reward_step: -0.015           # per step of the cycle (the time cost)
+reward_area: 0.005            # per m2 of newly explored open area
 
 # PPO (CleanRL-style clipped surrogate).
-epochs: 4
+epochs: 4                     # passes over each update's decisions
 minibatches: 12               # fewer when a batch has fewer decisions
-lr_actor: 5.0e-4
-lr_critic: 2.5e-5
-adam_eps: 1.0e-5
+lr_actor: 5.0e-4              # Adam learning rate of the actor
+lr_critic: 2.5e-5             # Adam learning rate of the privileged critic
+adam_eps: 1.0e-5              # Adam epsilon
 gamma: 0.99                   # per decision (planning cycle)
-gae_lambda: 0.95
-clip: 0.2
+gae_lambda: 0.95              # GAE lambda
+clip: 0.2                     # PPO ratio clip
 clip_value: true              # clipped value loss (CleanRL's clip_vloss)
-ent_coef: 1.0e-4
-vf_coef: 3.0
-max_grad_norm: 0.5
+ent_coef: 1.0e-4              # entropy bonus weight
+vf_coef: 3.0                  # value loss weight
+max_grad_norm: 0.5            # global gradient-norm clip
 norm_adv: true                # advantages normalised per mini-batch
 target_kl: null               # stop the epochs early above this approx KL (null: never)
 chunk_elements: 3000000       # padded activations per forward chunk (bounds learner memory)
@@ -55,12 +55,12 @@ chunk_elements: 3000000       # padded activations per forward chunk (bounds lea
 # `ncm bench learn` (ncm_cli/train/bench.py): the PPO actor forward + backward on synthetic
 # late-cycle snapshots of planner.bench.scene, built like `ncm bench plan`'s.
 bench:
-  decisions: 4
-  frontiers: 150
+  decisions: 4                # decisions per timed forward + backward
+  frontiers: 150              # frontier nodes per snapshot
   history_cycles: 150     # past cycles: about 300 history robots and 300 history goals after dedup
-  repeats: 5
+  repeats: 5                  # timed repeats; the figure is their median
 
 # Privileged critic: CNN over explored / occupied / ground-truth open / robots at this size.
-critic_size: 64
-critic_channels: [16, 32, 32, 32]
-critic_hidden: 128
+critic_size: 64               # the critic's input planes are pooled to this side
+critic_channels: [16, 32, 32, 32] # conv layers' channels
+critic_hidden: 128            # the FC layer after the convolutions

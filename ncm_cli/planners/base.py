@@ -58,7 +58,7 @@ class GlobalPlanner(ABC):
     def plan(self, ctx: PlanningContext) -> Assignment:
         """Goals for every robot. Robots may get (-1, -1) when there is nothing left for them."""
 
-    def needs_replan(self, ctx_events: "ReplanEvents") -> bool:
+    def needs_replan(self, events: "ReplanEvents") -> bool:
         """Between planning cycles: whether an event warrants planning now (default: never)."""
         return False
 

@@ -48,20 +48,20 @@ class ClassicalPlanner(GlobalPlanner):
         """(N,) node index per robot, -1 for none; called only with at least one node."""
         raise NotImplementedError
 
-    def needs_replan(self, ctx_events: ReplanEvents) -> bool:
+    def needs_replan(self, events: ReplanEvents) -> bool:
         # The authors' CoScan trigger: a robot reached (or gave up on) its goal, a goal is no
         # longer a frontier, or only one robot still has a goal. Robots that got no goal at the
         # last plan are ignored, or a robot with nothing to do would trigger a replan every step.
         if not self.replan_on_events or self._has_goal is None:
             return False
         had = self._has_goal
-        if len(ctx_events.goal_reached) != len(had):
+        if len(events.goal_reached) != len(had):
             return True  # the team changed under us: the old plan means nothing
-        if np.any(np.asarray(ctx_events.goal_reached, bool) & had):
+        if np.any(np.asarray(events.goal_reached, bool) & had):
             return True
-        if np.any(np.asarray(ctx_events.goal_not_frontier, bool) & had):
+        if np.any(np.asarray(events.goal_not_frontier, bool) & had):
             return True
-        return int(ctx_events.goals_left) == 1 and int(had.sum()) > 1
+        return int(events.goals_left) == 1 and int(had.sum()) > 1
 
 
 def goals_from_indices(nodes: np.ndarray, idx: np.ndarray) -> Assignment:
