@@ -759,3 +759,24 @@ def test_bundled_model_completes_an_episode():
 
     result = run_episode(compose(["sim=grid", "planner=ncm"]), "procedural:small:3", seed=0)
     assert result.done_reason == "complete" and result.coverage >= 0.95, result
+
+
+def test_local_radius_limits_each_robots_choices_and_keeps_a_robot_with_none_near_going(base_cfg):
+    occ = box_snapshot()
+    nodes = [[5, 12], [20, 59], [35, 30]]  # node 0 is 1-2 m from robot 0; the others are 3-5 m from both
+    robots = [[6, 10], [30, 50]]
+    ctx = context(occ, nodes, robots, base_cfg)
+    plain = GraphSettings.from_cfg(planner_cfg(base_cfg, history=False, history_max_nodes=0))
+    local = GraphSettings.from_cfg(planner_cfg(base_cfg, history=False, history_max_nodes=0, local_radius_m=1.0))
+    g_all, d_rf = build_graph(ctx, History(0.4), plain)
+    g_near, _ = build_graph(ctx, History(0.4), local)
+    assert g_all.reach_rf.all()
+    assert d_rf[0, 0] <= 1.0 and (d_rf[1] > 1.0).all()
+    # Robot 0 has a node within 1 m: only that one; robot 1 has none: all of its own stay.
+    assert g_near.reach_rf.tolist() == [[True, False, False], [True, True, True]]
+    np.testing.assert_array_equal(g_near.d_rf, g_all.d_rf)  # only the choices change, not the inputs
+    planner = make_planner(planner_cfg(base_cfg, affinity="geodesic", local_radius_m=1.0))
+    planner.reset(2)
+    assert planner.plan(ctx).goals[0].tolist() == [5, 12]
+    with pytest.raises(NcmError, match="local_radius_m"):
+        GraphSettings.from_cfg(planner_cfg(base_cfg, local_radius_m=0))

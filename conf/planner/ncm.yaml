@@ -20,6 +20,8 @@ hold_goal_order: true     # deterministic only: a plan that hands the robots exa
                           # already have, in another order, keeps the order they have. Without it, far
                           # goals (beyond dist_scale_m x dist_clip the inputs are alike) can be swapped
                           # plan after plan and never reached. false: always the network's order
+local_radius_m: null      # a robot chooses only among frontier nodes within this geodesic distance (metres)
+                          # when it has any (the authors' code masks beyond ~10 m); null: all reachable nodes
 replan_on_events: true    # the CoScan triggers (goal reached / no longer a frontier / one goal left)
 threads: 1                # torch CPU threads for the planner: tiny graphs run fastest on one
 

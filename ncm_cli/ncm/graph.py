@@ -55,6 +55,7 @@ class GraphSettings:
     history_downsample: int
     history_fields_max: int
     history_max_nodes: int | None  # None: not resolved yet (the planner takes its model's value)
+    local_radius_m: float | None = None  # robot-frontier choices limited to this geodesic range (None: off)
 
     @staticmethod
     def from_cfg(cfg: DictConfig) -> "GraphSettings":
@@ -66,7 +67,10 @@ class GraphSettings:
             history_downsample=int(cfg.history_downsample),
             history_fields_max=int(cfg.history_fields_max),
             history_max_nodes=history_cap(cfg),
+            local_radius_m=None if cfg.get("local_radius_m") is None else float(cfg.local_radius_m),
         )
+        if out.local_radius_m is not None and not out.local_radius_m > 0:
+            raise NcmError(f"planner.local_radius_m must be > 0 (null: off), got {out.local_radius_m}")
         if out.dist_scale_m <= 0 or out.dist_clip <= 0 or out.history_cell_m <= 0:
             raise NcmError("planner.dist_scale_m, planner.dist_clip and planner.history_cell_m must be > 0")
         return out
@@ -202,6 +206,17 @@ def frontier_goal_metres(
     return d.T if from_goals else d
 
 
+def local_choices(d_rf: np.ndarray, radius_m: float | None) -> np.ndarray:
+    """(Nr, Nf) the pairs a robot may choose: every reachable node, or with ``radius_m`` only those
+    within that many geodesic metres, for robots that have any (the authors' code masks frontiers
+    beyond about 10 m; a robot with nothing that near keeps all of its own instead of none)."""
+    reach = np.isfinite(d_rf)
+    if radius_m is None:
+        return reach
+    near = reach & (d_rf <= radius_m)
+    return np.where(near.any(axis=1, keepdims=True), near, reach)
+
+
 def build_graph(ctx: PlanningContext, history: History, settings: GraphSettings) -> tuple[GraphInput, np.ndarray]:
     """The graph of one snapshot and the (Nr, Nf) robot-frontier geodesic metres."""
     geometry = ctx.map.geometry
@@ -233,7 +248,7 @@ def build_graph(ctx: PlanningContext, history: History, settings: GraphSettings)
         xy_w=normalised_xy(geometry, hist_w),
         xy_g=normalised_xy(geometry, hist_g),
         d_rf=normalise_distance(d_rf.reshape(len(robots), len(nodes)), settings),
-        reach_rf=np.isfinite(d_rf).reshape(len(robots), len(nodes)),
+        reach_rf=local_choices(d_rf.reshape(len(robots), len(nodes)), settings.local_radius_m),
         d_rw=normalise_distance(d_rw, settings),
         d_fg=normalise_distance(d_fg, settings),
     )
