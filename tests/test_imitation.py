@@ -165,3 +165,15 @@ def test_bad_warm_start_settings_are_one_line(tmp_path, override, message):
     cfg = compose(train_overrides(SHORT + ["train.warmstart=coscan", override, f"out={tmp_path / 'r'}"]))
     with pytest.raises(NcmError, match=message):
         train_cli(cfg)
+
+
+def test_warm_start_returns_discount_by_the_cycle_length_with_gamma_steps():
+    from ncm_cli.train.imitation import LabelledEpisode, discounted_returns
+
+    ep = LabelledEpisode(
+        scene="s", seed=0, teacher_drives=True, graphs=[], labels=[], maps=np.zeros(0), scalars=np.zeros(0),
+        rewards=np.array([1.0, 1.0]), final_map=np.zeros(0), final_scalars=np.zeros(0), terminal=True,
+        agreed=0, labelled=0, result={}, wall_s=0.0, cycle_steps=np.array([50, 25]),
+    )
+    np.testing.assert_allclose(discounted_returns(ep, None, 0.9), [1.9, 1.0])  # per decision
+    np.testing.assert_allclose(discounted_returns(ep, None, 0.9, 25.0), [1.0 + 0.81, 1.0])  # a 50-step cycle

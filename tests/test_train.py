@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from omegaconf import OmegaConf
 from _procs import kill_a_worker, needs_proc, start_ncm, stderr_after_a_worker_died
 
 from ncm_cli.config import compose
@@ -16,8 +17,9 @@ from ncm_cli.ncm.graph import GraphInput
 from ncm_cli.ncm.planner import actor_from_cfg
 from ncm_cli.train.checkpoint import read_checkpoint, restore, save_checkpoint
 from ncm_cli.train.critic import CHANNELS, SCALARS, Critic, critic_obs
-from ncm_cli.train.ppo import PPOSettings, RolloutBatch, chunks, clipped_objective, gae, ppo_update
-from ncm_cli.train.rollout import cycle_rewards
+from ncm_cli.train.ppo import PPOSettings, RolloutBatch, chunks, clipped_objective, cycle_discounts, gae, ppo_update
+from ncm_cli.ncm.io import model_payload
+from ncm_cli.train.rollout import cycle_rewards, rollout_episode, weights_as_bytes
 from ncm_cli.train.trainer import Trainer, check_training_scenes, train_cli, train_overrides
 from ncm_cli.experiments import runio
 from ncm_cli.types import GridGeometry, OccupancyMap
@@ -59,6 +61,36 @@ def test_gae_by_hand():
     d0 = 1.0 + g * 0.2 - 0.5
     expect = [d0 + g * lam * (d1 + g * lam * d2), d1 + g * lam * d2, d2]
     np.testing.assert_allclose(gae(r, v, 3.0, g, lam), expect)
+
+
+def test_gamma_steps_discounts_by_the_cycle_length():
+    r = np.array([1.0, 0.0, 2.0])
+    v = np.array([0.5, 0.2, 1.0])
+    cycles = np.array([25, 5, 50])
+    g, lam = cycle_discounts(0.9, 0.8, cycles, 25.0)
+    np.testing.assert_allclose(g, [0.9, 0.9**0.2, 0.9**2])
+    np.testing.assert_allclose(lam, [0.8, 0.8**0.2, 0.8**2])
+    d2 = 2.0 + g[2] * 3.0 - 1.0
+    d1 = 0.0 + g[1] * 1.0 - 0.2
+    d0 = 1.0 + g[0] * 0.2 - 0.5
+    expect = [d0 + g[0] * lam[0] * (d1 + g[1] * lam[1] * d2), d1 + g[1] * lam[1] * d2, d2]
+    np.testing.assert_allclose(gae(r, v, 3.0, g, lam), expect)
+    # Cycles of exactly gamma_steps are the per-decision discount; without the key nothing changes.
+    same = cycle_discounts(0.9, 0.8, np.array([25, 25, 25]), 25.0)
+    np.testing.assert_allclose(gae(r, v, 3.0, *same), gae(r, v, 3.0, 0.9, 0.8))
+    g0, l0 = cycle_discounts(0.9, 0.8, cycles, None)
+    assert g0.tolist() == [0.9] * 3 and l0.tolist() == [0.8] * 3
+    with pytest.raises(NcmError, match="gamma_steps"):
+        PPOSettings.from_cfg(OmegaConf.merge(compose([]).train, {"gamma_steps": 0}))
+
+
+def test_a_rollout_records_each_cycles_length(tmp_path):
+    cfg = compose(train_overrides(TINY))
+    torch.manual_seed(0)
+    payload = weights_as_bytes(model_payload(actor_from_cfg(cfg.planner)))
+    ep = rollout_episode(OmegaConf.to_container(cfg, resolve=True), payload, "procedural:small:0", 0)
+    assert ep.decisions > 0 and len(ep.cycle_steps) == ep.decisions
+    assert (ep.cycle_steps > 0).all() and int(ep.cycle_steps.sum()) == int(ep.result["steps"]) - ep.records[0].step
 
 
 def test_cycle_rewards_count_steps_and_new_area():
@@ -238,7 +270,7 @@ def test_tiny_training_run_then_resume(tmp_path):
 
     assert not list(run.glob("model_u*.pt"))  # train.snapshot_every 0: model.pt alone
     train_cli(None, resume_dir=run, overrides=[f"resume={run}", "train.updates=2", "train.lr_actor=1.0e-4",
-                                               "train.snapshot_every=2"])
+                                               "train.snapshot_every=2", "train.gamma_steps=25"])
     rows = runio.read_csv(run / "metrics.csv")
     assert [r["update"] for r in rows] == ["1", "2"]
     assert [p.name for p in run.glob("model_u*.pt")] == ["model_u2.pt"]

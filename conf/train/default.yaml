@@ -41,7 +41,10 @@ minibatches: 12               # fewer when a batch has fewer decisions
 lr_actor: 5.0e-4              # Adam learning rate of the actor
 lr_critic: 2.5e-5             # Adam learning rate of the privileged critic
 adam_eps: 1.0e-5              # Adam epsilon
-gamma: 0.99                   # per decision (planning cycle)
+gamma: 0.99                   # discount per decision, or per gamma_steps steps
+gamma_steps: null             # null: gamma and gae_lambda apply per decision, however long its cycle (event replans
+                              # make cycles of 5-25 steps, about 7 on average); 25: per 25 steps, the paper's fixed
+                              # cycle, so a cycle of k steps discounts by gamma^(k/25) (a semi-MDP)
 gae_lambda: 0.95              # GAE lambda
 clip: 0.2                     # PPO ratio clip
 clip_value: true              # clipped value loss (CleanRL's clip_vloss)

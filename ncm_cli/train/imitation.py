@@ -48,7 +48,7 @@ from ncm_cli.ncm.planner import NeuralCoMappingPlanner, hold_goal_order
 from ncm_cli.planners.base import GlobalPlanner, PlanningContext
 from ncm_cli.planners.classical import ClassicalPlanner
 from ncm_cli.train.critic import Critic
-from ncm_cli.train.ppo import chunks, graph_cost, padded_actions
+from ncm_cli.train.ppo import chunks, cycle_discounts, graph_cost, padded_actions
 
 WARMSTART_FILE = "warmstart.csv"
 WARMSTART_COLUMNS = [
@@ -138,6 +138,7 @@ class LabelledEpisode:
     labelled: int
     result: dict
     wall_s: float
+    cycle_steps: np.ndarray | None = None  # (K,) steps from each decision to the next (the last: to the end)
 
 
 def labelled_episode(cfg_container: dict, actor_payload: dict, teacher_container: dict, scene: str, seed: int,
@@ -171,6 +172,7 @@ def labelled_episode(cfg_container: dict, actor_payload: dict, teacher_container
         rewards=rewards, final_map=final_map, final_scalars=final_scalars,
         terminal=result.done_reason == "complete", agreed=planner.agreed, labelled=planner.labelled,
         result=result.row(), wall_s=time.perf_counter() - t0,
+        cycle_steps=np.diff(np.array([*observer.steps, int(result.steps)], dtype=np.int64)),
     )
 
 
@@ -192,7 +194,8 @@ class Buffer:
     def __len__(self) -> int:
         return len(self.graphs)
 
-    def add(self, episodes: list[LabelledEpisode], critic: Critic, gamma: float, keep: int) -> None:
+    def add(self, episodes: list[LabelledEpisode], critic: Critic, gamma: float, keep: int,
+            gamma_steps: float | None = None) -> None:
         added = 0
         for ep in episodes:
             if not ep.graphs:
@@ -201,7 +204,7 @@ class Buffer:
             self.labels += ep.labels
             self.maps.append(ep.maps)
             self.scalars.append(ep.scalars)
-            self.returns.append(discounted_returns(ep, critic, gamma))
+            self.returns.append(discounted_returns(ep, critic, gamma, gamma_steps))
             added += len(ep.graphs)
         self.sizes.append(added)
         while len(self.sizes) > keep:
@@ -220,8 +223,13 @@ class Buffer:
                 torch.from_numpy(np.concatenate(self.returns)).float())
 
 
-def discounted_returns(ep: LabelledEpisode, critic: Critic, gamma: float) -> np.ndarray:
-    """Each decision's discounted return; a truncated episode is bootstrapped with the critic."""
+def discounted_returns(ep: LabelledEpisode, critic: Critic, gamma: float, gamma_steps: float | None = None
+                       ) -> np.ndarray:
+    """Each decision's discounted return; a truncated episode is bootstrapped with the critic.
+    ``gamma_steps``: gamma applies per this many steps of each cycle, as in the PPO update."""
+    discounts = np.full(len(ep.rewards), gamma)
+    if gamma_steps is not None:
+        discounts, _ = cycle_discounts(gamma, 1.0, ep.cycle_steps, gamma_steps)
     if ep.terminal:
         tail = 0.0
     else:
@@ -230,7 +238,7 @@ def discounted_returns(ep: LabelledEpisode, critic: Critic, gamma: float) -> np.
     out = np.zeros(len(ep.rewards), dtype=np.float64)
     running = tail
     for t in range(len(ep.rewards) - 1, -1, -1):
-        running = ep.rewards[t] + gamma * running
+        running = ep.rewards[t] + discounts[t] * running
         out[t] = running
     return out
 

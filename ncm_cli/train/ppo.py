@@ -41,6 +41,7 @@ class PPOSettings:
     minibatches: int
     gamma: float
     gae_lambda: float
+    gamma_steps: float | None  # None: gamma and gae_lambda per decision; else per this many steps
     clip: float
     clip_value: bool
     ent_coef: float
@@ -58,6 +59,7 @@ class PPOSettings:
             minibatches=int(t.minibatches),
             gamma=float(t.gamma),
             gae_lambda=float(t.gae_lambda),
+            gamma_steps=gamma_steps(t),
             clip=float(t.clip),
             clip_value=bool(t.clip_value),
             ent_coef=float(t.ent_coef),
@@ -102,14 +104,42 @@ def move_learner(actor: torch.nn.Module, critic: Critic | None, optimizer: torch
                 state[key] = value.to(device)
 
 
-def gae(rewards: np.ndarray, values: np.ndarray, bootstrap: float, gamma: float, lam: float) -> np.ndarray:
-    """Generalised advantage estimates of one episode (``bootstrap``: value after the last step)."""
-    adv = np.zeros(len(rewards), dtype=np.float64)
+def gamma_steps(t: DictConfig) -> float | None:
+    """``train.gamma_steps``; run configs stored before the key existed discounted per decision."""
+    value = t.get("gamma_steps", None)
+    if value is None:
+        return None
+    if not float(value) > 0:
+        raise NcmError(f"train.gamma_steps must be > 0 (null: per decision), got {value}")
+    return float(value)
+
+
+def cycle_discounts(gamma: float, lam: float, cycle_steps: np.ndarray | None, per_steps: float | None
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """Per-decision gamma and lambda: as given (``per_steps`` None), or raised to the cycle's length
+    in units of ``per_steps`` steps, so that the discount counts time rather than decisions."""
+    if per_steps is None:
+        n = 0 if cycle_steps is None else len(cycle_steps)
+        return np.full(n, gamma), np.full(n, lam)
+    if cycle_steps is None:
+        raise ValueError("train.gamma_steps needs each decision's cycle length (EpisodeRollout.cycle_steps)")
+    units = np.asarray(cycle_steps, dtype=np.float64) / per_steps
+    return gamma**units, lam**units
+
+
+def gae(rewards: np.ndarray, values: np.ndarray, bootstrap: float, gamma, lam) -> np.ndarray:
+    """Generalised advantage estimates of one episode (``bootstrap``: value after the last step).
+    ``gamma`` and ``lam`` are numbers, or (K,) arrays: decision t's own discount (a semi-MDP, whose
+    decisions come after cycles of different lengths)."""
+    k = len(rewards)
+    gamma = np.broadcast_to(np.asarray(gamma, dtype=np.float64), (k,))
+    lam = np.broadcast_to(np.asarray(lam, dtype=np.float64), (k,))
+    adv = np.zeros(k, dtype=np.float64)
     last = 0.0
     next_value = bootstrap
-    for t in range(len(rewards) - 1, -1, -1):
-        delta = rewards[t] + gamma * next_value - values[t]
-        last = delta + gamma * lam * last
+    for t in range(k - 1, -1, -1):
+        delta = rewards[t] + gamma[t] * next_value - values[t]
+        last = delta + gamma[t] * lam[t] * last
         adv[t] = last
         next_value = values[t]
     return adv
@@ -130,8 +160,9 @@ class RolloutBatch:
 
     @staticmethod
     def from_episodes(episodes: list[EpisodeRollout], critic: Critic | None, gamma: float, lam: float,
-                      policy=None) -> "RolloutBatch":
-        """``critic`` values the decisions, or ``policy`` does (one with its own critic; ``critic`` None)."""
+                      policy=None, gamma_steps: float | None = None) -> "RolloutBatch":
+        """``critic`` values the decisions, or ``policy`` does (one with its own critic; ``critic`` None).
+        ``gamma_steps``: gamma and lam apply per this many steps of each decision's cycle."""
         records, logps, maps, scalars, values, advs = [], [], [], [], [], []
         with torch.no_grad():
             for ep in episodes:
@@ -144,7 +175,11 @@ class RolloutBatch:
                     obs_scalars = torch.from_numpy(np.concatenate([ep.scalars, ep.final_scalars[None]]))
                     v = critic(obs_maps, obs_scalars).double().numpy()
                 bootstrap = 0.0 if ep.terminal else float(v[-1])
-                advs.append(gae(ep.rewards, v[:-1], bootstrap, gamma, lam))
+                if gamma_steps is None:
+                    advs.append(gae(ep.rewards, v[:-1], bootstrap, gamma, lam))
+                else:
+                    g, l = cycle_discounts(gamma, lam, ep.cycle_steps, gamma_steps)
+                    advs.append(gae(ep.rewards, v[:-1], bootstrap, g, l))
                 values.append(v[:-1])
                 records += ep.records
                 logps.append(ep.log_probs)

@@ -44,6 +44,7 @@ class EpisodeRollout:
     result: dict  # EpisodeResult.row()
     wall_s: float
     final_record: object | None = None  # a policy with its own critic: the end state, for the bootstrap
+    cycle_steps: np.ndarray | None = None  # (K,) steps from each decision to the next (the last: to the end)
 
     @property
     def decisions(self) -> int:
@@ -163,6 +164,7 @@ def rollout_episode(cfg_container: dict, actor_payload: dict, scene: str, seed: 
         result=result.row(),
         wall_s=time.perf_counter() - t0,
         final_record=final_record,
+        cycle_steps=np.diff(np.array([*observer.steps, int(result.steps)], dtype=np.int64)),
     )
 
 

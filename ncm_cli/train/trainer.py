@@ -283,7 +283,7 @@ class Trainer:
                     for scene, seed in pairs for drives in (True, False)]
             episodes = pool.map(labelled_episode, jobs, on_done=lambda ep: progress.update(episodes_task, advance=1))
             t1 = time.perf_counter()
-            buffer.add(episodes, self.critic, self.settings.gamma, int(t.warmstart_buffer))
+            buffer.add(episodes, self.critic, self.settings.gamma, int(t.warmstart_buffer), self.settings.gamma_steps)
             stats = fit(self.actor, self.critic, optimizer, buffer, t, self.rng)
             t2 = time.perf_counter()
             self.counters["warmstart_iteration"] = iteration
@@ -334,7 +334,9 @@ class Trainer:
         t1 = time.perf_counter()
         threads = self.t.learner_threads
         torch.set_num_threads(int(threads) if threads is not None else max(1, default_workers() // 2))
-        data = RolloutBatch.from_episodes(episodes, self.critic, self.settings.gamma, self.settings.gae_lambda, self.policy)
+        data = RolloutBatch.from_episodes(
+            episodes, self.critic, self.settings.gamma, self.settings.gae_lambda, self.policy, self.settings.gamma_steps
+        )
         stats = ppo_update(self.policy, self.critic, self.optimizer, data, self.settings, self.rng)
         t2 = time.perf_counter()
         steps = int(sum(ep.result["steps"] for ep in episodes))
