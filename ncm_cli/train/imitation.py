@@ -172,7 +172,7 @@ def labelled_episode(cfg_container: dict, actor_payload: dict, teacher_container
         rewards=rewards, final_map=final_map, final_scalars=final_scalars,
         terminal=result.done_reason == "complete", agreed=planner.agreed, labelled=planner.labelled,
         result=result.row(), wall_s=time.perf_counter() - t0,
-        cycle_steps=np.diff(np.array([*observer.steps, int(result.steps)], dtype=np.int64)),
+        cycle_steps=observer.cycle_steps(int(result.steps)),
     )
 
 
@@ -227,9 +227,7 @@ def discounted_returns(ep: LabelledEpisode, critic: Critic, gamma: float, gamma_
                        ) -> np.ndarray:
     """Each decision's discounted return; a truncated episode is bootstrapped with the critic.
     ``gamma_steps``: gamma applies per this many steps of each cycle, as in the PPO update."""
-    discounts = np.full(len(ep.rewards), gamma)
-    if gamma_steps is not None:
-        discounts, _ = cycle_discounts(gamma, 1.0, ep.cycle_steps, gamma_steps)
+    discounts, _ = cycle_discounts(gamma, 1.0, ep.cycle_steps, gamma_steps)
     if ep.terminal:
         tail = 0.0
     else:

@@ -114,15 +114,12 @@ def gamma_steps(t: DictConfig) -> float | None:
     return float(value)
 
 
-def cycle_discounts(gamma: float, lam: float, cycle_steps: np.ndarray | None, per_steps: float | None
+def cycle_discounts(gamma: float, lam: float, cycle_steps: np.ndarray, per_steps: float | None
                     ) -> tuple[np.ndarray, np.ndarray]:
     """Per-decision gamma and lambda: as given (``per_steps`` None), or raised to the cycle's length
     in units of ``per_steps`` steps, so that the discount counts time rather than decisions."""
     if per_steps is None:
-        n = 0 if cycle_steps is None else len(cycle_steps)
-        return np.full(n, gamma), np.full(n, lam)
-    if cycle_steps is None:
-        raise ValueError("train.gamma_steps needs each decision's cycle length (EpisodeRollout.cycle_steps)")
+        return np.full(len(cycle_steps), gamma), np.full(len(cycle_steps), lam)
     units = np.asarray(cycle_steps, dtype=np.float64) / per_steps
     return gamma**units, lam**units
 
@@ -175,11 +172,8 @@ class RolloutBatch:
                     obs_scalars = torch.from_numpy(np.concatenate([ep.scalars, ep.final_scalars[None]]))
                     v = critic(obs_maps, obs_scalars).double().numpy()
                 bootstrap = 0.0 if ep.terminal else float(v[-1])
-                if gamma_steps is None:
-                    advs.append(gae(ep.rewards, v[:-1], bootstrap, gamma, lam))
-                else:
-                    g, l = cycle_discounts(gamma, lam, ep.cycle_steps, gamma_steps)
-                    advs.append(gae(ep.rewards, v[:-1], bootstrap, g, l))
+                g, l = cycle_discounts(gamma, lam, ep.cycle_steps, gamma_steps)
+                advs.append(gae(ep.rewards, v[:-1], bootstrap, g, l))
                 values.append(v[:-1])
                 records += ep.records
                 logps.append(ep.log_probs)

@@ -93,6 +93,10 @@ class RolloutObserver:
         self.maps.append(maps)
         self.scalars.append(scalars)
 
+    def cycle_steps(self, final_step: int) -> np.ndarray:
+        """(K,) steps from each decision to the next, the last one to ``final_step``."""
+        return np.diff(np.array([*self.steps, int(final_step)], dtype=np.int64))
+
     def on_end(self, result, occ, frontiers) -> None:
         self._snapshot(occ, self.poses)
         self.coverage = self._coverage()
@@ -164,7 +168,7 @@ def rollout_episode(cfg_container: dict, actor_payload: dict, scene: str, seed: 
         result=result.row(),
         wall_s=time.perf_counter() - t0,
         final_record=final_record,
-        cycle_steps=np.diff(np.array([*observer.steps, int(result.steps)], dtype=np.int64)),
+        cycle_steps=observer.cycle_steps(int(result.steps)),
     )
 
 
