@@ -374,6 +374,10 @@ def test_a_run_started_from_an_unbounded_model_resumes_unbounded(cfg, tmp_path):
     assert stored.planner.history_max_nodes == 0 and trainer.cfg.planner.history_max_nodes is None
     resumed = Trainer(stored, tmp_path / "run", payload)
     assert resumed.actor.arch == trainer.actor.arch
+    # The run's config.yaml names the same cap from the start, before any checkpoint rewrites it.
+    trainer.write_run_config()
+    written = OmegaConf.load(tmp_path / "run" / "config.yaml")
+    assert written.planner.history_max_nodes == 0
 
 
 @pytest.mark.slow

@@ -30,13 +30,13 @@ from ncm_cli.experiments import plots, runio
 from ncm_cli.experiments.host import host_label, package_versions, utc_stamp
 from ncm_cli.ncm.io import CHECKPOINT_FILE, model_payload, read_payload, resolve_model_path
 from ncm_cli.train.checkpoint import (
-    checkpoint_config, load_init_critic, read_checkpoint, restore, save_checkpoint, snapshot_name,
+    checkpoint_config, load_init_critic, read_checkpoint, restore, save_checkpoint, snapshot_name, stored_config,
 )
 from ncm_cli.train.critic import Critic
 from ncm_cli.train.imitation import (
     WARMSTART_COLUMNS, WARMSTART_FILE, Buffer, check_warmstart, fit, labelled_episode, teacher_config,
 )
-from ncm_cli.train.policy import LEARNED, new_policy, policy_from_payload
+from ncm_cli.train.policy import LEARNED, as_policy, new_policy, policy_from_payload
 from ncm_cli.train.ppo import PPOSettings, RolloutBatch, ppo_update
 from ncm_cli.train.rollout import RolloutPool, default_workers, weights_as_bytes
 
@@ -183,12 +183,18 @@ class Trainer:
         seeds = self.rng.integers(0, 2**31 - 1, size=n)
         return [(self.specs[int(i)], int(s)) for i, s in zip(scenes, seeds)]
 
+    def write_run_config(self) -> None:
+        """``config.yaml`` as the checkpoint stores it: with ``train.init`` and a null
+        ``planner.history_max_nodes``, the cap the actor really has (the init model's), not null."""
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        stored = stored_config(self.cfg, as_policy(self.policy).module)
+        runio.atomic_write_text(self.run_dir / "config.yaml", to_yaml(stored))
+
     def run(self) -> Path:
         console = Console(stderr=True)
         total = int(self.t.updates)
         start = int(self.counters["update"])
-        self.run_dir.mkdir(parents=True, exist_ok=True)
-        runio.atomic_write_text(self.run_dir / "config.yaml", to_yaml(self.cfg))
+        self.write_run_config()
         record_command(self.run_dir, start + 1)
         console.print(
             f"[bold]ncm train[/]: updates {start + 1}..{total}, {self.t.episodes_per_update} episodes/update on "
