@@ -37,7 +37,7 @@ planner:
   dist_clip: 3.0
   history_downsample: 3
   history_fields_max: 8
-  history_max_nodes: null
+  history_max_nodes: 64
   new_model_history_max_nodes: 64
   type_encoding: onehot
   hidden: 32
