@@ -358,7 +358,45 @@ def test_compiled_and_numpy_descent_agree_on_random_fields():
         value[rng.random((h, w)) < 0.2] = np.inf
         if k % 4 == 0:
             value = np.round(value)  # ties: both must pick the first neighbour in order
-        assert np.array_equal(lp._successors_numpy(value), lp._successors_jit(value, lp._DR, lp._DC, lp._INV_LEN))
+        full = lp._successors_numpy(value)
+        assert np.array_equal(full, lp._successors_jit(value, lp._DR, lp._DC, lp._INV_LEN))
+        # The compiled chase fills successors in on the way; its paths are the full table's.
+        lazy = np.full(value.size, -2, dtype=np.int64)
+        for start in rng.integers(0, value.size, 5):
+            path = [int(start)]
+            while full[path[-1]] >= 0:
+                path.append(int(full[path[-1]]))
+            assert lp._chase_jit(value, lazy, int(start), value.size, lp._DR, lp._DC, lp._INV_LEN).tolist() == path
+        assert np.array_equal(lazy[lazy != -2], full[lazy != -2])
+
+
+def test_compiled_clearance_is_the_distance_transform_out_to_reach():
+    """The stamped clearance against scipy's distance transform of the outer window: the same
+    float64 values wherever that distance is at most ``reach`` (every field reads less), inf
+    beyond, on random outer windows with walls, robots' disks and free corners."""
+    import ncm_cli.local_planner.field_planner as lp
+
+    if lp._clearance_jit is None:
+        pytest.skip("numba not installed: the distance transform runs")
+    planner = LocalPlanner(GridGeometry((200, 200), 0.05, (0.0, 0.0)), ROBOT, PLANNER)
+    reach = planner.reach
+    rng = np.random.default_rng(1)
+    for k in range(30):
+        h, w = rng.integers(2 * reach + 1, 120, 2)
+        blocking = rng.random((h, w)) < (0.0 if k == 0 else rng.choice([0.005, 0.03, 0.2]))
+        if k % 3 == 1:
+            blocking[rng.integers(h), :] = True  # a wall across
+            blocking[:, rng.integers(w) : w] |= rng.random() < 0.3  # a blocked slab
+        inner = (int(rng.integers(0, reach + 1)), int(h - rng.integers(0, reach + 1)),
+                 int(rng.integers(0, reach + 1)), int(w - rng.integers(0, reach + 1)))
+        a0, a1, b0, b1 = inner
+        got = planner._clearance(blocking, inner)
+        if blocking.any():
+            edt = ndimage.distance_transform_edt(~blocking)[a0:a1, b0:b1]
+        else:
+            edt = np.full((a1 - a0, b1 - b0), np.inf)
+        want = np.where(edt <= reach, edt, np.inf)
+        assert got.shape == want.shape and np.array_equal(got, want)
 
 
 def test_nearby_robots_are_the_teammates_within_range_by_their_last_cells():

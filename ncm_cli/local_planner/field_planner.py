@@ -110,7 +110,7 @@ class _Field:
     outer: tuple[int, int, int, int]  # window grown by the obstacle reach (for D_o)
     occupied: np.ndarray  # the outer window's occupancy the field was built from
     value: np.ndarray  # (h, w) field, inf = unreachable / blocked
-    nxt: np.ndarray  # (h*w,) flat index of the descent successor, -1 at minima / sources
+    nxt: np.ndarray  # (h*w,) flat index of the descent successor, -1 at minima / sources, -2 not yet known
     clearance: np.ndarray  # (h, w) D_o in cells (distance to the nearest occupied cell)
     margin: int
     inflate: float  # cells: traversable where the clearance exceeds this
@@ -146,6 +146,13 @@ class LocalPlanner:
         self.lam = float(cfg.resistance_lambda_o)
         # How far an obstacle's influence on the field reaches, cells.
         self.reach = int(np.ceil(self.inflate + (self.tau if self.resistance else 0.0))) + 1
+        # Every use of the clearance compares it with at most max(tau, inflate + half a cell
+        # diagonal), less than ``reach``: distances out to ``reach`` are all a field needs.
+        dr, dc = np.mgrid[-self.reach : self.reach + 1, -self.reach : self.reach + 1]
+        keep = dr**2 + dc**2 <= self.reach**2
+        self._disk_dr, self._disk_dc = dr[keep].astype(np.int64), dc[keep].astype(np.int64)
+        # As scipy's distance_transform_edt computes them (float squares, summed, sqrt): the same bits.
+        self._disk_d = np.sqrt(self._disk_dr.astype(np.float64) ** 2 + self._disk_dc.astype(np.float64) ** 2)
         self._goal_disk = disk(int(np.ceil(self.inflate)))
         self.avoid = bool(cfg.local_avoid_robots)
         self.avoid_range = float(cfg.local_avoid_range_m) / res
@@ -332,12 +339,8 @@ class LocalPlanner:
             a0, a1, b0, b1 = max(0, r - k), min(o1 - o0, r + k + 1), max(0, c - k), min(p1 - p0, c + k + 1)
             if a0 < a1 and b0 < b1:
                 blocking[a0:a1, b0:b1] |= self._body[a0 - r + k : a1 - r + k, b0 - c + k : b1 - c + k]
-        if blocking.any():
-            d_outer = ndimage.distance_transform_edt(~blocking)
-        else:
-            d_outer = np.full(occupied.shape, np.inf)
         r0, r1, c0, c1 = window
-        clearance = d_outer[r0 - o0 : r1 - o0, c0 - p0 : c1 - p0]
+        clearance = self._clearance(blocking, (r0 - o0, r1 - o0, c0 - p0, c1 - p0))
         traversable = clearance > inflate
         gr, gc = int(goal[0]) - r0, int(goal[1]) - c0
         sources = np.zeros(traversable.shape, dtype=bool)
@@ -422,11 +425,27 @@ class LocalPlanner:
         touches = any(mine[edge].any() for inside, edge in inner if inside)
         return False, not (clipped or touches)
 
+    def _clearance(self, blocking: np.ndarray, inner: tuple[int, int, int, int]) -> np.ndarray:
+        """D_o (cells) of the window ``inner`` (rows a0:a1, cols b0:b1 of ``blocking``, the outer
+        window): the distance to the nearest blocking cell of the outer window, exact out to
+        ``reach`` and inf beyond. Compiled, it stamps the distance disk around the blocking cells
+        that have a free 4-neighbour (no other blocking cell can be the nearest one to a free
+        cell) instead of a full distance transform of the outer window, which cost more than
+        the march on a crowded team's small windows."""
+        a0, a1, b0, b1 = inner
+        if _clearance_jit is not None:
+            return _clearance_jit(blocking, a0, a1, b0, b1, self._disk_dr, self._disk_dc, self._disk_d)
+        if not blocking.any():
+            return np.full((a1 - a0, b1 - b0), np.inf)
+        d = ndimage.distance_transform_edt(~blocking)[a0:a1, b0:b1]
+        return np.where(d <= self.reach, d, np.inf)
+
     @staticmethod
     def _successors(value: np.ndarray) -> np.ndarray:
-        """Flat index of each cell's steepest-descent neighbour (-1 where none is lower)."""
-        if _successors_jit is not None:
-            return _successors_jit(np.ascontiguousarray(value, dtype=np.float64), _DR, _DC, _INV_LEN)
+        """Flat index of each cell's steepest-descent neighbour (-1 where none is lower); compiled,
+        only a marker (-2: not yet known) that ``_chase`` replaces along the paths it follows."""
+        if _chase_jit is not None:
+            return np.full(value.size, -2, dtype=np.int64)
         return _successors_numpy(value)
 
     # --------------------------------------------------------------- queries
@@ -472,6 +491,9 @@ class LocalPlanner:
 
     def _chase(self, field: _Field, start: int, max_cells: int) -> np.ndarray:
         nxt = field.nxt
+        if _chase_jit is not None and nxt.flags.writeable:
+            # A path reads a few hundred cells' successors of a field's tens of thousands.
+            return _chase_jit(field.value, nxt, int(start), int(max_cells), _DR, _DC, _INV_LEN)
         out = [start]
         cur = start
         for _ in range(max_cells - 1):
@@ -572,42 +594,99 @@ def _successors_numpy(value: np.ndarray) -> np.ndarray:
     return nxt.ravel()
 
 
-def _successors_loop(value, dr, dc, inv_len):
-    """The same rule as ``_successors_numpy`` as a plain loop (compiled with numba): the
-    vectorised version builds eight shifted copies of the field, which costs more than the FMM
-    run itself on small windows. Ties go to the first neighbour in ``_NEIGHBOURS`` order."""
+def _successor_rule(value, r, c, dr, dc, inv_len):
+    """The rule of ``_successors_numpy`` for one cell (compiled with numba). Ties go to the
+    first neighbour in ``_NEIGHBOURS`` order."""
     h, w = value.shape
-    out = np.empty(h * w, dtype=np.int64)
+    v = value[r, c]
     slope = np.empty(8)
     finite = np.empty(8, dtype=np.bool_)
+    for d in range(8):
+        rr, cc = r + dr[d], c + dc[d]
+        if 0 <= rr < h and 0 <= cc < w and np.isfinite(value[rr, cc]):
+            finite[d] = True
+            slope[d] = (value[rr, cc] - v) * inv_len[d]
+        else:
+            finite[d] = False
+            slope[d] = np.inf
+    # diagonals (indices 4..7) need both orthogonal side cells passable
+    if not (finite[0] and finite[2]):
+        slope[4] = np.inf
+    if not (finite[0] and finite[3]):
+        slope[5] = np.inf
+    if not (finite[1] and finite[2]):
+        slope[6] = np.inf
+    if not (finite[1] and finite[3]):
+        slope[7] = np.inf
+    best, choice = slope[0], 0
+    for d in range(1, 8):
+        if slope[d] < best:
+            best, choice = slope[d], d
+    return (r + dr[choice]) * w + (c + dc[choice]) if best < 0 else -1
+
+
+def _successors_loop(value, dr, dc, inv_len):
+    """``_successors_numpy`` as a plain loop over ``_successor_rule`` (the tests' check of the
+    compiled rule against the vectorised one)."""
+    h, w = value.shape
+    out = np.empty(h * w, dtype=np.int64)
     for r in range(h):
         for c in range(w):
-            v = value[r, c]
-            for d in range(8):
-                rr, cc = r + dr[d], c + dc[d]
-                if 0 <= rr < h and 0 <= cc < w and np.isfinite(value[rr, cc]):
-                    finite[d] = True
-                    slope[d] = (value[rr, cc] - v) * inv_len[d]
-                else:
-                    finite[d] = False
-                    slope[d] = np.inf
-            # diagonals (indices 4..7) need both orthogonal side cells passable
-            if not (finite[0] and finite[2]):
-                slope[4] = np.inf
-            if not (finite[0] and finite[3]):
-                slope[5] = np.inf
-            if not (finite[1] and finite[2]):
-                slope[6] = np.inf
-            if not (finite[1] and finite[3]):
-                slope[7] = np.inf
-            best, choice = slope[0], 0
-            for d in range(1, 8):
-                if slope[d] < best:
-                    best, choice = slope[d], d
-            out[r * w + c] = (r + dr[choice]) * w + (c + dc[choice]) if best < 0 else -1
+            out[r * w + c] = _successor_at(value, r, c, dr, dc, inv_len)
     return out
 
 
-_successors_jit = (
-    numba.njit(cache=True, nogil=True, error_model="numpy")(_successors_loop) if numba is not None else None
-)
+def _chase_loop(value, nxt, start, max_cells, dr, dc, inv_len):
+    """The descent path from ``start`` (flat indices, at most ``max_cells``), filling in the
+    successors it needs where ``nxt`` holds the marker -2."""
+    w = value.shape[1]
+    out = np.empty(max(1, max_cells), dtype=np.int64)
+    out[0] = start
+    n, cur = 1, start
+    while n < max_cells:
+        step = nxt[cur]
+        if step == -2:
+            step = _successor_at(value, cur // w, cur % w, dr, dc, inv_len)
+            nxt[cur] = step
+        if step < 0:
+            break
+        out[n] = step
+        n += 1
+        cur = step
+    return out[:n].copy()
+
+
+def _clearance_loop(blocking, a0, a1, b0, b1, disk_dr, disk_dc, disk_d):
+    """``LocalPlanner._clearance``: the distance disk stamped (minimum) around every blocking
+    cell with a free 4-neighbour in the array; blocking cells themselves are at 0."""
+    big_h, big_w = blocking.shape
+    h, w = a1 - a0, b1 - b0
+    out = np.full((h, w), np.inf)
+    reach = 0
+    for k in range(len(disk_dr)):
+        reach = max(reach, abs(disk_dr[k]))
+    for i in range(max(0, a0 - reach), min(big_h, a1 + reach)):
+        for j in range(max(0, b0 - reach), min(big_w, b1 + reach)):
+            if not blocking[i, j]:
+                continue
+            edge = ((i > 0 and not blocking[i - 1, j]) or (i < big_h - 1 and not blocking[i + 1, j])
+                    or (j > 0 and not blocking[i, j - 1]) or (j < big_w - 1 and not blocking[i, j + 1]))
+            if not edge:
+                if a0 <= i < a1 and b0 <= j < b1:
+                    out[i - a0, j - b0] = 0.0
+                continue
+            for k in range(len(disk_dr)):
+                r, c = i + disk_dr[k] - a0, j + disk_dc[k] - b0
+                if 0 <= r < h and 0 <= c < w and disk_d[k] < out[r, c]:
+                    out[r, c] = disk_d[k]
+    return out
+
+
+if numba is not None:
+    _jit = numba.njit(cache=True, nogil=True, error_model="numpy")
+    _successor_at = _jit(_successor_rule)
+    _successors_jit = _jit(_successors_loop)
+    _chase_jit = _jit(_chase_loop)
+    _clearance_jit = _jit(_clearance_loop)
+else:  # pragma: no cover - exercised where numba is absent
+    _successor_at = _successors_jit = _chase_jit = _clearance_jit = None
