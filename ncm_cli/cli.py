@@ -490,8 +490,9 @@ CONVERSION_ERRORS = ("invalid literal for int()", "could not convert string to f
 
 
 def _terminate(signum, frame) -> None:
-    stop.request()  # in case the exception below lands in code that swallows it
-    raise KeyboardInterrupt  # SIGTERM (kill, a batch scheduler) stops like Ctrl-C: runs say how to resume
+    # SIGTERM (kill, a batch scheduler) stops like Ctrl-C: runs say how to resume. The flag it
+    # sets survives code that swallows the interrupt; inside an episode it waits for the next step.
+    stop.on_signal()
 
 
 def main(argv: Optional[List[str]] = None) -> None:

@@ -7,11 +7,19 @@ outlives it, and the episode loop raises the interrupt again at its next step. I
 inside a C extension's callback into Python (numba's dispatcher unpickling a constant), the
 extension raises its own error with the interrupt as the cause: ``is_interrupt`` tells such an
 error from a real one.
+
+Inside an episode (``deferred``) the signal only sets the flag, and the loop stops at its next
+step: an interrupt raised at an arbitrary point there can land while numba loads or compiles a
+function, which once ended a run with a segmentation fault instead of the resume line. A second
+signal while the first is pending raises at once (a step that never ends can still be stopped).
 """
 
 from __future__ import annotations
 
+from contextlib import contextmanager
+
 _requested = False
+_deferring = 0
 
 
 def request() -> None:
@@ -22,6 +30,27 @@ def request() -> None:
 def clear() -> None:
     global _requested
     _requested = False
+
+
+def on_signal() -> None:
+    """The SIGTERM handler's work: note the request; raise KeyboardInterrupt now unless an
+    episode defers it (and no earlier request is still pending)."""
+    global _requested
+    pending = _requested
+    _requested = True
+    if pending or not _deferring:
+        raise KeyboardInterrupt
+
+
+@contextmanager
+def deferred():
+    """A stop request inside this block waits for the next ``raise_if_requested``."""
+    global _deferring
+    _deferring += 1
+    try:
+        yield
+    finally:
+        _deferring -= 1
 
 
 def raise_if_requested() -> None:

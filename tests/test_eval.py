@@ -223,6 +223,41 @@ def test_a_stop_request_that_was_swallowed_still_ends_the_episode():
     assert run_episode(cfg, "procedural:small:0", 0).steps > 0  # cleared: episodes run again
 
 
+def test_inside_an_episode_a_stop_request_waits_for_the_next_step():
+    """The SIGTERM handler raises at once outside episodes; inside one it only sets the flag
+    (the loop raises at its next step), unless a request is already pending."""
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            stop.on_signal()
+        stop.clear()
+        with stop.deferred():
+            stop.on_signal()  # deferred: no interrupt here
+            with pytest.raises(KeyboardInterrupt):
+                stop.raise_if_requested()
+            with pytest.raises(KeyboardInterrupt):
+                stop.on_signal()  # a second signal while the first is pending
+    finally:
+        stop.clear()
+    cfg = compose(["sim=grid", "planner=greedy", "log.mcap=false"])
+
+    class SignalAtStep3:
+        signalled_at = last_step = None
+
+        def on_step(self, step, *args, **kwargs):
+            self.last_step = step
+            if step == 3:
+                stop.on_signal()  # what the handler does when SIGTERM arrives mid-episode
+                self.signalled_at = step  # reached only because the episode defers the interrupt
+
+    observer = SignalAtStep3()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            run_episode(cfg, "procedural:small:0", 0, observer=observer)
+    finally:
+        stop.clear()
+    assert observer.signalled_at == 3 and observer.last_step == 3  # stopped before step 4 ran
+
+
 @needs_proc
 def test_a_killed_worker_is_one_line_and_keeps_the_run_resumable(tmp_path):
     out = tmp_path / "run"

@@ -159,10 +159,12 @@ class Episode:
         check_episode_config(cfg)
         self.cfg, self.seed, self.observer = cfg, int(seed), observer
         self.scene = load_scene(scene_spec, cfg)
+        stop.raise_if_requested()  # scene loading and a large team's start placement take seconds
         self.n = int(cfg.robots)
         self.robot = robot_spec(cfg)
         start_rng, self.planner_rng = episode_rngs(seed)
         self.starts = sample_start_poses(self.scene, self.n, start_rng, cfg)
+        stop.raise_if_requested()
 
         self.geometry = map_geometry(self.scene, float(cfg.mapping.cell_m))
         self.truth = resample_mask(ground_truth_open(self.scene, self.starts), self.scene.geometry, self.geometry)
@@ -392,7 +394,8 @@ class Episode:
 
 
 def run_episode(cfg: DictConfig, scene_spec: str, seed: int, observer: EpisodeObserver | None = None) -> EpisodeResult:
-    return Episode(cfg, scene_spec, seed, observer).run()
+    with stop.deferred():  # a SIGTERM stops the episode at its next step (ncm_cli/stop.py says why)
+        return Episode(cfg, scene_spec, seed, observer).run()
 
 
 def _frontier_goals(occ: OccupancyMap, assignment: Assignment, cfg_frontiers: DictConfig) -> np.ndarray:
