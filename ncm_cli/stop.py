@@ -35,9 +35,8 @@ def clear() -> None:
 def on_signal() -> None:
     """The SIGTERM handler's work: note the request; raise KeyboardInterrupt now unless an
     episode defers it (and no earlier request is still pending)."""
-    global _requested
     pending = _requested
-    _requested = True
+    request()
     if pending or not _deferring:
         raise KeyboardInterrupt
 

@@ -434,7 +434,7 @@ class LocalPlanner:
         the march on a crowded team's small windows."""
         a0, a1, b0, b1 = inner
         if _clearance_jit is not None:
-            return _clearance_jit(blocking, a0, a1, b0, b1, self._disk_dr, self._disk_dc, self._disk_d)
+            return _clearance_jit(blocking, a0, a1, b0, b1, self.reach, self._disk_dr, self._disk_dc, self._disk_d)
         if not blocking.any():
             return np.full((a1 - a0, b1 - b0), np.inf)
         d = ndimage.distance_transform_edt(~blocking)[a0:a1, b0:b1]
@@ -656,15 +656,12 @@ def _chase_loop(value, nxt, start, max_cells, dr, dc, inv_len):
     return out[:n].copy()
 
 
-def _clearance_loop(blocking, a0, a1, b0, b1, disk_dr, disk_dc, disk_d):
-    """``LocalPlanner._clearance``: the distance disk stamped (minimum) around every blocking
-    cell with a free 4-neighbour in the array; blocking cells themselves are at 0."""
+def _clearance_loop(blocking, a0, a1, b0, b1, reach, disk_dr, disk_dc, disk_d):
+    """``LocalPlanner._clearance``: the distance disk (radius ``reach``) stamped (minimum) around
+    every blocking cell with a free 4-neighbour in the array; blocking cells themselves are at 0."""
     big_h, big_w = blocking.shape
     h, w = a1 - a0, b1 - b0
     out = np.full((h, w), np.inf)
-    reach = 0
-    for k in range(len(disk_dr)):
-        reach = max(reach, abs(disk_dr[k]))
     for i in range(max(0, a0 - reach), min(big_h, a1 + reach)):
         for j in range(max(0, b0 - reach), min(big_w, b1 + reach)):
             if not blocking[i, j]:
