@@ -490,9 +490,22 @@ CONVERSION_ERRORS = ("invalid literal for int()", "could not convert string to f
 
 
 def _terminate(signum, frame) -> None:
-    # SIGTERM (kill, a batch scheduler) stops like Ctrl-C: runs say how to resume. The flag it
+    # SIGTERM (kill, a batch scheduler) and Ctrl-C stop alike: runs say how to resume. The flag it
     # sets survives code that swallows the interrupt; inside an episode it waits for the next step.
     stop.on_signal()
+
+
+def _stop_handlers(signal) -> dict:
+    """Route SIGTERM, and SIGINT where Python's own handler has it, through ``_terminate``;
+    returns the handlers to put back. An ignored SIGINT (a background job of a shell) stays
+    ignored. Python's Ctrl-C handler raises wherever the main thread is, and inside numba's
+    loading of a compiled function that once ended a run with a segmentation fault."""
+    previous = {signal.SIGTERM: signal.getsignal(signal.SIGTERM)}
+    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+        previous[signal.SIGINT] = signal.default_int_handler
+    for signum in previous:
+        signal.signal(signum, _terminate)
+    return previous
 
 
 def main(argv: Optional[List[str]] = None) -> None:
@@ -502,7 +515,16 @@ def main(argv: Optional[List[str]] = None) -> None:
     from ncm_cli.experiments import runio
 
     runio.COMMAND_LINE[:] = ["ncm", *(sys.argv[1:] if argv is None else argv)]
-    signal.signal(signal.SIGTERM, _terminate)
+    previous = _stop_handlers(signal)
+    try:
+        _main(argv, signal, previous)
+    finally:  # ncm called in-process (a notebook, the tests) leaves the caller as it was
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+        stop.clear()  # a Ctrl-C that stopped this call must not stop the next one
+
+
+def _main(argv, signal, routed: dict) -> None:
     try:
         result = app(args=argv, standalone_mode=False)
     except NcmError as exc:
@@ -531,6 +553,8 @@ def main(argv: Optional[List[str]] = None) -> None:
         if not (isinstance(exc, typer.Abort) or stop.is_interrupt(exc)):
             raise
         signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        if signal.SIGINT in routed:  # a second Ctrl-C while the run winds down acts at once
+            signal.signal(signal.SIGINT, signal.default_int_handler)
         typer.echo("ncm: interrupted", err=True)
         sys.exit(130)
     sys.exit(result if isinstance(result, int) else 0)

@@ -1,4 +1,4 @@
-"""A stop request (SIGTERM) that cannot be lost.
+"""A stop request (SIGTERM, or Ctrl-C: ``ncm_cli.cli`` routes both here) that cannot be lost.
 
 The signal handler raises KeyboardInterrupt wherever the main thread is. If that happens inside
 code that swallows exceptions (a ``__del__`` run by the garbage collector, a C extension that
@@ -33,7 +33,7 @@ def clear() -> None:
 
 
 def on_signal() -> None:
-    """The SIGTERM handler's work: note the request; raise KeyboardInterrupt now unless an
+    """The signal handler's work: note the request; raise KeyboardInterrupt now unless an
     episode defers it (and no earlier request is still pending)."""
     pending = _requested
     request()

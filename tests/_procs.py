@@ -42,9 +42,9 @@ def kill_a_worker(proc, wait_s: float = 120.0, settle_s: float = 2.0) -> None:
     os.kill(workers[0], signal.SIGKILL)
 
 
-def terminate_once_started(proc: subprocess.Popen, run_dir: Path, settle_s: float) -> tuple[str, float]:
-    """SIGTERM ``proc`` once it has written ``run_dir``/run.yaml and had ``settle_s`` to work;
-    wait for it. Returns its stderr and the time the signal was sent."""
+def terminate_once_started(proc: subprocess.Popen, run_dir: Path, settle_s: float, signum=None) -> tuple[str, float]:
+    """Send ``signum`` (default SIGTERM) to ``proc`` once it has written ``run_dir``/run.yaml and
+    had ``settle_s`` to work; wait for it. Returns its stderr and the time the signal was sent."""
     import signal
     import time
 
@@ -52,15 +52,22 @@ def terminate_once_started(proc: subprocess.Popen, run_dir: Path, settle_s: floa
     while not (run_dir / "run.yaml").is_file() and time.time() < deadline:  # the run has started
         time.sleep(0.1)
     time.sleep(settle_s)
-    proc.send_signal(signal.SIGTERM)
+    proc.send_signal(signal.SIGTERM if signum is None else signum)
     sent = time.time()
     _, stderr = proc.communicate(timeout=60)
     return stderr, sent
 
 
+def _default_sigint() -> None:
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def start_ncm(*args: str) -> subprocess.Popen:
-    """``ncm <args>`` in a child process, stdout and stderr captured."""
-    return subprocess.Popen([sys.executable, "-m", "ncm_cli.cli", *args],
+    """``ncm <args>`` in a child process, stdout and stderr captured. The child gets Ctrl-C's
+    default disposition even where the test runs as a shell's background job (which ignores it)."""
+    return subprocess.Popen([sys.executable, "-m", "ncm_cli.cli", *args], preexec_fn=_default_sigint,
                             stderr=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
 
 

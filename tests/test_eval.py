@@ -157,13 +157,16 @@ def test_bench_profile_writes_stats_and_prints_the_top_functions(tmp_path, capsy
     assert "cumulative" in capsys.readouterr().err
 
 
-def test_sigterm_stops_eval_like_ctrl_c_and_says_how_to_resume(tmp_path):
+@pytest.mark.parametrize("signame", ["SIGTERM", "SIGINT"])
+def test_sigterm_and_ctrl_c_stop_eval_and_say_how_to_resume(tmp_path, signame):
+    import signal
+
     out = tmp_path / "run"
     # 30 episodes: far longer than the delay below, so the signal always lands mid-run. With one
     # episode it could finish first on a fast machine, and then the test proved nothing.
     proc = start_ncm("eval", "sim=grid", "planner=greedy", "scene=procedural:mp3d-large:0", "--episodes", "30",
                      "log.mcap=false", "--out", str(out))
-    stderr, _ = terminate_once_started(proc, out, settle_s=1.0)
+    stderr, _ = terminate_once_started(proc, out, settle_s=1.0, signum=getattr(signal, signame))
     assert proc.returncode == 130, stderr
     assert f"resume with `ncm eval resume={out}`" in stderr.replace("\n", "")
     assert "Traceback" not in stderr
@@ -208,6 +211,36 @@ def test_an_interrupt_that_a_c_extension_wrapped_still_stops_like_ctrl_c(tmp_pat
     assert "Traceback" not in err  # exit 130 comes only from the interrupt handler of main()
     assert len((out / "episodes.csv").read_text().splitlines()) == 2  # the finished episode is on disk
     assert stop.is_interrupt(SystemError("x")) is False
+
+
+def test_ncm_routes_ctrl_c_like_sigterm_and_gives_the_callers_handlers_back(monkeypatch):
+    """Inside ``ncm`` Ctrl-C goes through the SIGTERM handler (deferred inside episodes), unless
+    the caller ignores it; an in-process call leaves the handlers and the stop flag as it found them."""
+    import signal
+
+    from ncm_cli import cli
+
+    seen = {}
+
+    def record(*args, **kwargs):
+        seen["SIGINT"] = signal.getsignal(signal.SIGINT)
+        seen["SIGTERM"] = signal.getsignal(signal.SIGTERM)
+        stop.request()  # as a Ctrl-C that stopped the call would leave it
+
+    monkeypatch.setattr(cli, "app", record)
+    before = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
+    for sigint in (signal.default_int_handler, signal.SIG_IGN):
+        signal.signal(signal.SIGINT, sigint)
+        try:
+            with pytest.raises(SystemExit):
+                cli.main(["scenes"])
+            expected = cli._terminate if sigint is signal.default_int_handler else signal.SIG_IGN
+            assert seen["SIGINT"] is expected and seen["SIGTERM"] is cli._terminate
+            assert signal.getsignal(signal.SIGINT) is sigint and signal.getsignal(signal.SIGTERM) is before[1]
+            stop.raise_if_requested()  # cleared: a later call runs
+        finally:
+            signal.signal(signal.SIGINT, before[0])
+            signal.signal(signal.SIGTERM, before[1])
 
 
 def test_a_stop_request_that_was_swallowed_still_ends_the_episode():
