@@ -12,6 +12,7 @@ defaults:
   - train: default
   - gym: default
   - executor: process   # process | ray: where sweep episodes and training rollouts run
+  - ablate: same_recipe # same_recipe | bundled: the models `ncm ablate` compares (conf/ablate/)
   - _self_
 
 # One scene (procedural:<bin>:<seed>, a ROS map YAML, or a mesh) ...
@@ -91,21 +92,6 @@ procedural:                 # built-in procedural buildings (ncm_cli/scene/proce
   furniture_door_clear_m: 1.0     # no furniture this close to a doorway
   furniture_gap_m: 0.5            # between two pieces of furniture
   furniture_clearance_m: 0.25     # a room must stay connected for a body of this radius
-
-# `ncm ablate`: planner=ncm against its ablations (the paper's Table 4), on scenes the bundled
-# model never trained on (it saw mp3d-size scenes only with seeds 1000-1999; see
-# ncm_cli/ncm/models/ncm_default.md).
-ablate:
-  scenes: procedural:mp3d-small,mp3d-middle:0-4   # used unless scenes= / scene= is given
-  variants:            # variant -> planner.* settings; results are labelled ncm-<variant> (full: ncm)
-    full: {}                # the planner as configured (the bundled model)
-    geodesic: {affinity: geodesic}                  # -geodesic distance as the affinity, nothing learnt
-    no-resistance: {obstacle_resistance: false}     # local planner without the obstacle-resistant cost
-    correlation: {affinity: correlation, checkpoint: null}  # needs a model trained with this setting
-    no-history: {history: false, checkpoint: null}          # (`ncm train planner.history=false`); skipped
-                                                            # until its checkpoint is given here
-  # The paper's MP3D ablation (steps; method notes), printed beside ours as change vs full.
-  paper_steps: {full: 661.7, geodesic: 785.5, correlation: 1045.6, no-history: 729.5, no-resistance: 792.7}
 
 # `ncm generalize`: a model trained with one team size evaluated with others (the paper trains
 # with 3 and reports 2-9). One `ncm eval` sweep per robot count, under <run dir>/robots-<n>/.

@@ -186,6 +186,8 @@ def _resume_overrides(given: list[str], command: str) -> tuple[Path | None, list
     recorded = [o for o in spec["overrides"] if not o.startswith("out=")]
     if command == "eval" and not any(o.startswith("planner=") for o in recorded):
         recorded.append("planner=coscan")  # a run from before eval.planners ran the config's default planner
+    if command == "ablate" and not any(o.startswith("ablate=") for o in recorded):
+        recorded.append("ablate=bundled")  # a run from before conf/ablate/ ablated the planner as configured
     return run_dir, recorded + [f"out={run_dir}"]
 
 
@@ -211,12 +213,15 @@ def ablate_command(
 ) -> None:
     """Evaluate planner=ncm against its ablations (the paper's Table 4) on held-out scenes.
 
+    By default one bundled model per variant, all trained alike (conf/ablate/same_recipe.yaml);
+    `ablate=bundled` ablates the planner as configured (planner.checkpoint=<your model>).
     `ncm ablate affinity=geodesic` (or history=false, obstacle_resistance=false) runs the full
     model and that variant only; with no such argument, the variants of `ablate.variants`.
     `resume=<run dir>` continues an interrupted run.
     """
     from ncm_cli.config import compose, to_yaml
-    from ncm_cli.experiments.ablate import SELECTOR_KEYS, ablate_variants, run_ablate, split_selectors, variant_configs
+    from ncm_cli.experiments.ablate import (SELECTOR_KEYS, ablate_variants, check_full_model, run_ablate,
+                                            split_selectors, variant_configs)
 
     given = _option_overrides(robots=robots, seed=seed, episodes=episodes, out=out) + list(overrides or [])
     run_dir, given = _resume_overrides(given, "ablate")
@@ -229,11 +234,14 @@ def ablate_command(
             raise NcmError(f"{key} would change the full model too; name the variant as {key.split('.', 1)[1]}=... instead")
     rest = [o for o in rest if o != "planner=ncm"]
     probe = compose(rest + ["planner=ncm"])
-    if run_dir is None:  # the run keeps its scene set even if conf/ changes before a resume
+    if run_dir is None:  # the run keeps its scene set and its models even if conf/ changes before a resume
         given = _default_scenes(given, str(probe.ablate.scenes))
         rest = _default_scenes(rest, str(probe.ablate.scenes))
+        if not any(o.startswith("ablate=") for o in rest):
+            given, rest = given + [f"ablate={probe.ablate.name}"], rest + [f"ablate={probe.ablate.name}"]
     base = compose(rest + ["planner=ncm"] + ([f"jobs={jobs}"] if jobs is not None else []))
     _validate(base)
+    check_full_model(base, rest)
     variants = ablate_variants(base, named)
     configs, skipped = variant_configs(base, variants)
     if cfg_only:

@@ -31,9 +31,31 @@ def rows_of(run_dir: Path) -> list[dict]:
         return list(csv.DictReader(handle))
 
 
-def test_ablate_runs_the_variants_that_have_a_model_and_names_the_others(tmp_path):
+def test_ablate_compares_one_bundled_model_per_variant_by_default():
+    proc = ncm("ablate", *FAST, "--cfg")  # composes every variant and loads its model
+    assert proc.returncode == 0, proc.stderr
+    configs = [compose_yaml(part) for part in proc.stdout.split("\n---\n")]
+    planners = {c["planner"]["label"]: c["planner"] for c in configs}
+    assert set(planners) == {"ncm", "ncm-geodesic", "ncm-no-resistance", "ncm-correlation", "ncm-no-history"}
+    assert planners["ncm"]["checkpoint"] == planners["ncm-no-resistance"]["checkpoint"] == "bundled:ablation_full"
+    assert planners["ncm-correlation"]["checkpoint"] == "bundled:ablation_correlation"
+    assert planners["ncm-no-history"]["checkpoint"] == "bundled:ablation_no_history"
+    assert "skipped" not in proc.stderr
+
+
+def compose_yaml(text: str) -> dict:
+    import yaml
+
+    return yaml.safe_load(text)
+
+
+def yaml_of(path: Path) -> dict:
+    return compose_yaml(path.read_text())
+
+
+def test_ablate_bundled_runs_the_variants_that_have_a_model_and_names_the_others(tmp_path):
     out = tmp_path / "ablate"
-    proc = ncm("ablate", *FAST, "--out", str(out))
+    proc = ncm("ablate", "ablate=bundled", *FAST, "--out", str(out))
     assert proc.returncode == 0, proc.stderr
     rows = rows_of(out)
     assert {r["planner"] for r in rows} == {"ncm", "ncm-geodesic", "ncm-no-resistance"}
@@ -51,11 +73,46 @@ def test_ablate_runs_the_variants_that_have_a_model_and_names_the_others(tmp_pat
     assert "| geodesic |" in (out / "ablation.md").read_text()
 
 
+def test_the_ablation_table_gives_each_change_a_paired_bootstrap_error():
+    from ncm_cli.experiments.ablate import Variant, ablation_table
+
+    def row(planner, scene, steps):
+        return {"planner": planner, "scene": scene, "scene_spec": scene, "seed": 0, "robots": 3, "sim": "grid",
+                "steps": steps, "coverage": 0.99, "done_reason": "complete", "size_bin": "mp3d-small",
+                "plan_ms_mean": 1.0}
+
+    full = [100.0, 300.0, 900.0, 500.0]
+    rows = [row("ncm", f"s{i}", v) for i, v in enumerate(full)]
+    rows += [row("ncm-geodesic", f"s{i}", 1.1 * v) for i, v in enumerate(full)]  # 10 % slower on every scene
+    rows += [row("ncm-no-history", f"s{i}", v + d) for i, (v, d) in enumerate(zip(full, (50, -40, 90, -20)))]
+    variants = [Variant("full", {}, True), Variant("geodesic", {"affinity": "geodesic"}, False),
+                Variant("no-history", {"history": False}, False)]
+    table = {t["variant"]: t for t in ablation_table(rows, variants, {})}
+    assert table["geodesic"]["steps_change_pct_vs_full"] == pytest.approx(10.0)
+    assert table["geodesic"]["steps_change_se_pct"] == pytest.approx(0.0, abs=1e-9)  # paired: no scene noise
+    assert table["no-history"]["steps_change_pct_vs_full"] == pytest.approx(80 / 1800 * 100)
+    assert table["no-history"]["steps_change_se_pct"] > 1.0
+    assert ablation_table(rows[:1] + rows[4:5], variants[:2], {})[1]["steps_change_se_pct"] is None  # one episode
+
+
+def test_an_ablate_run_keeps_its_set_of_models_across_a_resume(tmp_path):
+    import yaml
+
+    from ncm_cli import cli
+
+    # A run made before conf/ablate/ existed ablated the planner as configured: ablate=bundled.
+    (tmp_path / "run.yaml").write_text(yaml.safe_dump({"command": "ablate", "overrides": [
+        "out=x", "planner.checkpoint=mine.pt", "scenes=procedural:small:0"]}))
+    _, recorded = cli._resume_overrides([f"resume={tmp_path}"], "ablate")
+    assert recorded == ["planner.checkpoint=mine.pt", "scenes=procedural:small:0", "ablate=bundled", f"out={tmp_path}"]
+
+
 def test_ablate_resumes_without_rerunning(tmp_path):
     out = tmp_path / "ablate"
     proc = ncm("ablate", "obstacle_resistance=false", "sim=grid", "scene=procedural:small:1", "log.mcap=false",
                "--out", str(out))
     assert proc.returncode == 0, proc.stderr
+    assert "ablate=same_recipe" in yaml_of(out / "run.yaml")["overrides"]  # the default set, recorded
     before = (out / "episodes.csv").read_text()
     rows = rows_of(out)
     rows_kept = [r for r in rows if r["planner"] == "ncm"]
@@ -74,11 +131,12 @@ def test_ablate_runs_a_variant_once_its_checkpoint_is_given(tmp_path):
     model = tmp_path / "no_history.pt"
     save_model(actor_from_cfg(compose(["planner=ncm", "planner.history=false"]).planner), model)
     out = tmp_path / "ablate"
-    proc = ncm("ablate", "history=false", *FAST, f"ablate.variants.no-history.checkpoint={model}", "--out", str(out))
+    proc = ncm("ablate", "ablate=bundled", "history=false", *FAST, f"ablate.variants.no-history.checkpoint={model}",
+               "--out", str(out))
     assert proc.returncode == 0, proc.stderr
     assert {r["planner"] for r in rows_of(out)} == {"ncm", "ncm-no-history"}
     # Named on the command line but without a fitting model: an error, not a silent skip.
-    proc = ncm("ablate", "affinity=correlation", *FAST, "--out", str(tmp_path / "bad"))
+    proc = ncm("ablate", "ablate=bundled", "affinity=correlation", *FAST, "--out", str(tmp_path / "bad"))
     assert proc.returncode == 2 and "ablate variant correlation needs its own model" in proc.stderr, proc.stderr
     assert "ncm train planner.affinity=correlation" in proc.stderr
     assert not (tmp_path / "bad").exists()  # nothing written before the checks pass

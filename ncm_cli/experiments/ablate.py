@@ -1,7 +1,7 @@
 """``ncm ablate``: planner=ncm against its ablations (the paper's Table 4).
 
 A variant is the learned planner with a few ``planner.*`` settings changed (``ablate.variants`` in
-conf/config.yaml). All variants run as one ``ncm eval`` sweep, labelled ``ncm`` (``full``) and
+conf/ablate/). All variants run as one ``ncm eval`` sweep, labelled ``ncm`` (``full``) and
 ``ncm-<variant>``; then ``ablation.md`` / ``ablation.json`` give each variant's mean steps and
 coverage over the whole scene set and its change in steps against ``full``, beside the paper's.
 
@@ -9,7 +9,9 @@ coverage over the whole scene set and its change in steps against ``full``, besi
 lists allowed) runs ``full`` and just the variants named that way.
 
 Variants that change the network (``affinity: correlation``, ``history: false``) need a model
-trained with that setting. The default set skips them, saying how to train one, until
+trained with that setting. The default set (``conf/ablate/same_recipe.yaml``) names one bundled
+model per variant, all trained by one recipe. ``ablate=bundled`` ablates the planner as
+configured instead and skips those two, saying how to train one, until
 ``ablate.variants.<name>.checkpoint`` names it; a variant asked for by name without a model that
 fits is an error.
 """
@@ -19,10 +21,12 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from ncm_cli.errors import NcmError
 from ncm_cli.experiments import plots, runio
+from ncm_cli.experiments.compare import episode_key, resampled_means
 from ncm_cli.experiments.evaluate import group_means, run_eval
 
 SELECTOR_KEYS = ("affinity", "history", "obstacle_resistance")
@@ -88,6 +92,16 @@ def ablate_variants(base: DictConfig, named: list[Variant] | None) -> list[Varia
     return out
 
 
+def check_full_model(base: DictConfig, overrides: list[str]) -> None:
+    """``planner.checkpoint=`` given where the full variant names its own model would be ignored."""
+    given = [o for o in overrides if o.lstrip("+~").split("=", 1)[0] == "planner.checkpoint"]
+    full = next(v for v in configured_variants(base) if v.name == BASELINE)
+    if given and "checkpoint" in full.settings:
+        raise NcmError(f"{given[0]} does not apply: the ablation set compares its own models "
+                       f"(ablate.variants.full.checkpoint={full.settings['checkpoint']}); "
+                       "add ablate=bundled to ablate the planner as configured")
+
+
 def configured_variants(cfg: DictConfig) -> list[Variant]:
     variants = OmegaConf.to_container(cfg.ablate.variants, resolve=True)
     if not isinstance(variants, dict) or BASELINE not in variants:
@@ -146,9 +160,11 @@ def variant_configs(base: DictConfig, variants: list[Variant]) -> tuple[list[Dic
 
 
 def ablation_table(rows: list[dict], variants: list[Variant], paper_steps: dict) -> list[dict]:
-    """Per variant that ran: means over all its episodes and the change in steps vs ``full``."""
+    """Per variant that ran: means over all its episodes, the change in steps vs ``full``, and
+    that change's bootstrap standard error over the episodes both ran (None below two)."""
     means = group_means(rows, lambda r: str(r["planner"]))
     full = means.get("ncm")
+    full_steps = {episode_key(r): float(r["steps"]) for r in rows if str(r["planner"]) == "ncm"}
     paper_full = paper_steps.get(BASELINE)
     table = []
     for variant in variants:
@@ -156,16 +172,29 @@ def ablation_table(rows: list[dict], variants: list[Variant], paper_steps: dict)
         if entry is None:
             continue
         change = (entry["steps"] - full["steps"]) / full["steps"] * 100.0 if full else None
+        pairs = [(float(r["steps"]), full_steps[episode_key(r)]) for r in rows
+                 if str(r["planner"]) == variant.label and episode_key(r) in full_steps]
         paper = paper_steps.get(variant.name)
         paper_change = (paper - paper_full) / paper_full * 100.0 if paper is not None and paper_full else None
         table.append({"variant": variant.name, "planner": variant.label, "settings": variant.settings, **entry,
-                      "steps_change_pct_vs_full": change, "paper_steps_change_pct_vs_full": paper_change})
+                      "steps_change_pct_vs_full": change, "steps_change_se_pct": change_se(pairs),
+                      "paper_steps_change_pct_vs_full": paper_change})
     return table
+
+
+def change_se(pairs: list[tuple[float, float]]) -> float | None:
+    """Bootstrap standard error (percentage points) of mean(a) / mean(b) - 1 over (a, b) episode
+    pairs, each episode drawn with both of its runs: 10 episodes of 300-1,500 steps leave several
+    points of noise, which a table of changes should say."""
+    if len(pairs) < 2:
+        return None
+    means = resampled_means([np.array(pairs, dtype=np.float64)])[0]
+    return float(((means[:, 0] / means[:, 1] - 1.0) * 100.0).std(ddof=1))
 
 
 def ablation_markdown(table: list[dict], skipped: list[str]) -> str:
     lines = [
-        "| variant | episodes | complete | coverage % | steps | change vs full | paper: change vs full |",
+        "| variant | episodes | complete | coverage % | steps | change vs full (± bootstrap SE) | paper: change vs full |",
         "|---|---:|---:|---:|---:|---:|---:|",
     ]
 
@@ -173,9 +202,11 @@ def ablation_markdown(table: list[dict], skipped: list[str]) -> str:
         return "" if value is None else f"{value:+.1f}%"
 
     for r in table:
+        se = r.get("steps_change_se_pct")
+        spread = f" ± {se:.1f}" if se is not None and r["variant"] != BASELINE else ""
         lines.append(
             f"| {r['variant']} | {r['episodes']} | {r['complete']} | {r['coverage_pct']:.1f} | {r['steps']:.1f} "
-            f"| {pct(r['steps_change_pct_vs_full'])} | {pct(r['paper_steps_change_pct_vs_full'])} |"
+            f"| {pct(r['steps_change_pct_vs_full'])}{spread} | {pct(r['paper_steps_change_pct_vs_full'])} |"
         )
     if skipped:
         lines += ["", "Skipped:", *(f"- {line}" for line in skipped)]
@@ -211,11 +242,14 @@ def _rich_table(table: list[dict]):
     from rich.table import Table
 
     out = Table(title="ncm ablate: mean over all episodes")
-    for column in ("variant", "episodes", "complete", "coverage %", "steps", "vs full", "paper: vs full"):
+    for column in ("variant", "episodes", "complete", "coverage %", "steps", "vs full", "± SE", "paper: vs full"):
         out.add_column(column, justify="left" if column == "variant" else "right", no_wrap=column == "variant")
     for r in table:
+        se = r.get("steps_change_se_pct")
         out.add_row(
             r["variant"], str(r["episodes"]), str(r["complete"]), f"{r['coverage_pct']:.1f}", f"{r['steps']:.1f}",
-            *("" if v is None else f"{v:+.1f}%" for v in (r["steps_change_pct_vs_full"], r["paper_steps_change_pct_vs_full"])),
+            "" if r["steps_change_pct_vs_full"] is None else f"{r['steps_change_pct_vs_full']:+.1f}%",
+            "" if se is None or r["variant"] == BASELINE else f"{se:.1f}",
+            "" if r["paper_steps_change_pct_vs_full"] is None else f"{r['paper_steps_change_pct_vs_full']:+.1f}%",
         )
     return out

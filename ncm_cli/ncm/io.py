@@ -20,7 +20,9 @@ from ncm_cli.ncm.model import Actor, Arch
 MODEL_FORMAT = "ncm-model"
 TRAIN_FORMAT = "ncm-train"
 FORMAT_VERSION = 1
-DEFAULT_MODEL = Path(__file__).resolve().parent / "models" / "ncm_default.pt"
+MODELS_DIR = Path(__file__).resolve().parent / "models"
+DEFAULT_MODEL = MODELS_DIR / "ncm_default.pt"
+BUNDLED_PREFIX = "bundled:"  # planner.checkpoint=bundled:<name>: MODELS_DIR/<name>.pt (works from any directory)
 MODEL_FILE = "model.pt"  # inside a `ncm train` run dir
 CHECKPOINT_FILE = "checkpoint.pt"
 
@@ -66,7 +68,15 @@ def save_model(actor: Actor, path: Path) -> None:
 
 
 def resolve_model_path(checkpoint) -> Path:
-    """``planner.checkpoint``: a file, a run dir (its model.pt), or null (the bundled model)."""
+    """``planner.checkpoint``: a file, a run dir (its model.pt), ``bundled:<name>`` (a model
+    shipped in ncm_cli/ncm/models/), or null (the bundled default model)."""
+    if str(checkpoint).startswith(BUNDLED_PREFIX):
+        name = str(checkpoint)[len(BUNDLED_PREFIX):]
+        path = MODELS_DIR / f"{name}.pt"
+        if not name or "/" in name or not path.is_file():
+            shipped = ", ".join(sorted(p.stem for p in MODELS_DIR.glob("*.pt"))) or "none"
+            raise NcmError(f"planner.checkpoint={checkpoint}: no bundled model of that name (bundled: {shipped})")
+        return path
     if checkpoint is None or str(checkpoint) in ("", "null", "None"):
         if not DEFAULT_MODEL.is_file():
             raise NcmError(
