@@ -213,13 +213,13 @@ def ablate_command(
 ) -> None:
     """Evaluate planner=ncm against its ablations (the paper's Table 4) on held-out scenes.
 
-    By default one bundled model per variant, all trained alike (conf/ablate/same_recipe.yaml);
+    By default one bundled model per variant, all from one recipe (conf/ablate/same_recipe.yaml);
     `ablate=bundled` ablates the planner as configured (planner.checkpoint=<your model>).
     `ncm ablate affinity=geodesic` (or history=false, obstacle_resistance=false) runs the full
     model and that variant only; with no such argument, the variants of `ablate.variants`.
     `resume=<run dir>` continues an interrupted run.
     """
-    from ncm_cli.config import compose, to_yaml
+    from ncm_cli.config import compose, group_choices, to_yaml
     from ncm_cli.experiments.ablate import (SELECTOR_KEYS, ablate_variants, check_full_model, run_ablate,
                                             split_selectors, variant_configs)
 
@@ -237,7 +237,9 @@ def ablate_command(
     if run_dir is None:  # the run keeps its scene set and its models even if conf/ changes before a resume
         given = _default_scenes(given, str(probe.ablate.scenes))
         rest = _default_scenes(rest, str(probe.ablate.scenes))
-        if not any(o.startswith("ablate=") for o in rest):
+        if not any(o.startswith("ablate=") for o in rest):  # the default set, by the name its file gives
+            if str(probe.ablate.name) not in group_choices("ablate"):
+                raise NcmError(f"ablate.name={probe.ablate.name} names no file of conf/ablate/; it must be its file's name")
             given, rest = given + [f"ablate={probe.ablate.name}"], rest + [f"ablate={probe.ablate.name}"]
     base = compose(rest + ["planner=ncm"] + ([f"jobs={jobs}"] if jobs is not None else []))
     _validate(base)
@@ -523,13 +525,16 @@ def main(argv: Optional[List[str]] = None) -> None:
     from ncm_cli.experiments import runio
 
     runio.COMMAND_LINE[:] = ["ncm", *(sys.argv[1:] if argv is None else argv)]
+    stop.clear()  # a request left by library use in this process (run_eval called directly) is not this call's
     previous = _stop_handlers(signal)
     try:
         _main(argv, signal, previous)
     finally:  # ncm called in-process (a notebook, the tests) leaves the caller as it was
-        for signum, handler in previous.items():
-            signal.signal(signum, handler)
-        stop.clear()  # a Ctrl-C that stopped this call must not stop the next one
+        try:
+            for signum, handler in reversed(previous.items()):  # SIGINT first: a Ctrl-C now is the caller's
+                signal.signal(signum, handler)
+        finally:
+            stop.clear()  # a Ctrl-C that stopped this call must not stop the next one
 
 
 def _main(argv, signal, routed: dict) -> None:

@@ -12,6 +12,9 @@ Inside an episode (``deferred``) the signal only sets the flag, and the loop sto
 step: an interrupt raised at an arbitrary point there can land while numba loads or compiles a
 function, which once ended a run with a segmentation fault instead of the resume line. A second
 signal while the first is pending raises at once (a step that never ends can still be stopped).
+This holds in the process that runs ``ncm``: pool workers (``--jobs`` > 1) keep Python's own
+Ctrl-C handler, and a terminal's Ctrl-C reaches them too; the main process then ends the pool,
+so a worker that dies of it loses nothing already written.
 """
 
 from __future__ import annotations

@@ -215,7 +215,9 @@ def test_an_interrupt_that_a_c_extension_wrapped_still_stops_like_ctrl_c(tmp_pat
 
 def test_ncm_routes_ctrl_c_like_sigterm_and_gives_the_callers_handlers_back(monkeypatch):
     """Inside ``ncm`` Ctrl-C goes through the SIGTERM handler (deferred inside episodes), unless
-    the caller ignores it; an in-process call leaves the handlers and the stop flag as it found them."""
+    the caller ignores it; an in-process call, stopped or not, puts the caller's handlers back and
+    leaves no stop request behind. (The SIGINT case of the test above passes with Python's own
+    handler too: this one shows the routing.)"""
     import signal
 
     from ncm_cli import cli
@@ -241,6 +243,20 @@ def test_ncm_routes_ctrl_c_like_sigterm_and_gives_the_callers_handlers_back(monk
         finally:
             signal.signal(signal.SIGINT, before[0])
             signal.signal(signal.SIGTERM, before[1])
+
+    def interrupted(*args, **kwargs):
+        stop.on_signal()  # what Ctrl-C does outside an episode: the request, and the interrupt now
+
+    monkeypatch.setattr(cli, "app", interrupted)
+    try:
+        with pytest.raises(SystemExit) as exit_info:
+            cli.main(["scenes"])
+        assert exit_info.value.code == 130
+        assert signal.getsignal(signal.SIGINT) is before[0] and signal.getsignal(signal.SIGTERM) is before[1]
+        stop.raise_if_requested()
+    finally:
+        signal.signal(signal.SIGINT, before[0])
+        signal.signal(signal.SIGTERM, before[1])
 
 
 def test_a_stop_request_that_was_swallowed_still_ends_the_episode():

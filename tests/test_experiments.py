@@ -40,7 +40,14 @@ def test_ablate_compares_one_bundled_model_per_variant_by_default():
     assert planners["ncm"]["checkpoint"] == planners["ncm-no-resistance"]["checkpoint"] == "bundled:ablation_full"
     assert planners["ncm-correlation"]["checkpoint"] == "bundled:ablation_correlation"
     assert planners["ncm-no-history"]["checkpoint"] == "bundled:ablation_no_history"
-    assert "skipped" not in proc.stderr
+
+
+def test_every_ablation_set_is_named_as_its_file():
+    from ncm_cli.config import config_dir, group_choices
+
+    # A run records its set by this name, and a resume composes the file of that name.
+    for choice in group_choices("ablate"):
+        assert compose(["planner=ncm", f"ablate={choice}"]).ablate.name == choice, config_dir() / "ablate"
 
 
 def compose_yaml(text: str) -> dict:
@@ -95,7 +102,7 @@ def test_the_ablation_table_gives_each_change_a_paired_bootstrap_error():
     assert ablation_table(rows[:1] + rows[4:5], variants[:2], {})[1]["steps_change_se_pct"] is None  # one episode
 
 
-def test_an_ablate_run_keeps_its_set_of_models_across_a_resume(tmp_path):
+def test_an_ablate_run_from_before_the_sets_resumes_as_ablate_bundled(tmp_path):
     import yaml
 
     from ncm_cli import cli

@@ -1,6 +1,6 @@
 # `ncm ablate` (default): the paper's Table 4 with one model per variant, every model trained by
-# the same recipe and for about as long (ncm_cli/ncm/models/ablation.md): DAgger from CoScan for
-# 3 iterations, then PPO to update 26 (no-history: 28), with only the ablated setting changed.
+# the same recipe and for about as long (ncm_cli/ncm/models/ablation.md, which lists what still
+# differs): DAgger from CoScan for 3 iterations, then PPO to update 26 (no-history: 28).
 # Each variant names its model, so planner.checkpoint does not apply here (`ablate=bundled` ablates
 # the planner as configured, e.g. your own model).
 name: same_recipe   # this set's name (recorded in a run's run.yaml, so that a resume uses the same set)
@@ -10,7 +10,7 @@ scenes: procedural:mp3d-small,mp3d-middle:0-19  # used unless scenes= / scene= i
 variants:            # variant -> planner.* settings; results are labelled ncm-<variant> (full: ncm)
   full: {checkpoint: "bundled:ablation_full"}                              # the learnt affinity, with history
   geodesic: {affinity: geodesic}                                           # -geodesic distance, nothing learnt
-  no-resistance: {obstacle_resistance: false, checkpoint: "bundled:ablation_full"}  # local planner without the obstacle-resistant cost
+  no-resistance: {obstacle_resistance: false, checkpoint: "${ablate.variants.full.checkpoint}"}  # the full model, local planner without the obstacle-resistant cost
   correlation: {affinity: correlation, checkpoint: "bundled:ablation_correlation"}  # dot product of final features as the affinity
   no-history: {history: false, checkpoint: "bundled:ablation_no_history"}           # no history-robot / history-goal nodes
 # The paper's MP3D ablation (steps; method notes), printed beside ours as change vs full.

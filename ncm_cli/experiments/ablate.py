@@ -177,7 +177,8 @@ def ablation_table(rows: list[dict], variants: list[Variant], paper_steps: dict)
         paper = paper_steps.get(variant.name)
         paper_change = (paper - paper_full) / paper_full * 100.0 if paper is not None and paper_full else None
         table.append({"variant": variant.name, "planner": variant.label, "settings": variant.settings, **entry,
-                      "steps_change_pct_vs_full": change, "steps_change_se_pct": change_se(pairs),
+                      "steps_change_pct_vs_full": change,
+                      "steps_change_se_pct": None if variant.name == BASELINE else change_se(pairs),
                       "paper_steps_change_pct_vs_full": paper_change})
     return table
 
@@ -203,7 +204,7 @@ def ablation_markdown(table: list[dict], skipped: list[str]) -> str:
 
     for r in table:
         se = r.get("steps_change_se_pct")
-        spread = f" ± {se:.1f}" if se is not None and r["variant"] != BASELINE else ""
+        spread = "" if se is None else f" ± {se:.1f}"
         lines.append(
             f"| {r['variant']} | {r['episodes']} | {r['complete']} | {r['coverage_pct']:.1f} | {r['steps']:.1f} "
             f"| {pct(r['steps_change_pct_vs_full'])}{spread} | {pct(r['paper_steps_change_pct_vs_full'])} |"
@@ -249,7 +250,7 @@ def _rich_table(table: list[dict]):
         out.add_row(
             r["variant"], str(r["episodes"]), str(r["complete"]), f"{r['coverage_pct']:.1f}", f"{r['steps']:.1f}",
             "" if r["steps_change_pct_vs_full"] is None else f"{r['steps_change_pct_vs_full']:+.1f}%",
-            "" if se is None or r["variant"] == BASELINE else f"{se:.1f}",
+            "" if se is None else f"{se:.1f}",
             "" if r["paper_steps_change_pct_vs_full"] is None else f"{r['paper_steps_change_pct_vs_full']:+.1f}%",
         )
     return out
