@@ -115,3 +115,9 @@ def stop_pool(pool: ProcessPoolExecutor) -> None:
         process.terminate()
     for process in processes:
         process.join(timeout=10)
+    # The pool's manager thread closes its wake-up pipe as it ends; Python 3.11's exit hook writes
+    # to that pipe without its lock, and if the two overlap the exit prints a traceback (EBADF)
+    # under the run's one-line error. Waiting for the thread here closes that window.
+    manager = getattr(pool, "_executor_manager_thread", None)
+    if manager is not None:
+        manager.join(timeout=10)
