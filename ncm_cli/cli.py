@@ -7,6 +7,7 @@ shorthands for overrides (``--robots 9`` is ``robots=9``), and any trailing ``ke
 
 from __future__ import annotations
 
+import signal
 import sys
 from pathlib import Path
 from typing import List, Optional
@@ -505,7 +506,7 @@ def _terminate(signum, frame) -> None:
     stop.on_signal()
 
 
-def _stop_handlers(signal) -> dict:
+def _stop_handlers() -> dict:
     """Route SIGTERM, and SIGINT where Python's own handler has it, through ``_terminate``;
     returns the handlers to put back. An ignored SIGINT (a background job of a shell) stays
     ignored. Python's Ctrl-C handler raises wherever the main thread is, and inside numba's
@@ -520,15 +521,13 @@ def _stop_handlers(signal) -> dict:
 
 def main(argv: Optional[List[str]] = None) -> None:
     """Entry point: bad input -> one line on stderr and exit 2, never a traceback."""
-    import signal
-
     from ncm_cli.experiments import runio
 
     runio.COMMAND_LINE[:] = ["ncm", *(sys.argv[1:] if argv is None else argv)]
     stop.clear()  # a request left by library use in this process (run_eval called directly) is not this call's
-    previous = _stop_handlers(signal)
+    previous = _stop_handlers()
     try:
-        _main(argv, signal, previous)
+        _main(argv, previous)
     finally:  # ncm called in-process (a notebook, the tests) leaves the caller as it was
         try:
             for signum, handler in reversed(previous.items()):  # SIGINT first: a Ctrl-C now is the caller's
@@ -537,7 +536,7 @@ def main(argv: Optional[List[str]] = None) -> None:
             stop.clear()  # a Ctrl-C that stopped this call must not stop the next one
 
 
-def _main(argv, signal, routed: dict) -> None:
+def _main(argv, routed: dict) -> None:
     try:
         result = app(args=argv, standalone_mode=False)
     except NcmError as exc:

@@ -21,12 +21,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from ncm_cli.errors import NcmError
 from ncm_cli.experiments import plots, runio
-from ncm_cli.experiments.compare import episode_key, resampled_means
+from ncm_cli.experiments.compare import bootstrap_se, episode_key
 from ncm_cli.experiments.evaluate import group_means, run_eval
 
 SELECTOR_KEYS = ("affinity", "history", "obstacle_resistance")
@@ -164,7 +163,7 @@ def ablation_table(rows: list[dict], variants: list[Variant], paper_steps: dict)
     that change's bootstrap standard error over the episodes both ran (None below two)."""
     means = group_means(rows, lambda r: str(r["planner"]))
     full = means.get("ncm")
-    full_steps = {episode_key(r): float(r["steps"]) for r in rows if str(r["planner"]) == "ncm"}
+    full_rows = {episode_key(r): r for r in rows if str(r["planner"]) == "ncm"}
     paper_full = paper_steps.get(BASELINE)
     table = []
     for variant in variants:
@@ -172,8 +171,8 @@ def ablation_table(rows: list[dict], variants: list[Variant], paper_steps: dict)
         if entry is None:
             continue
         change = (entry["steps"] - full["steps"]) / full["steps"] * 100.0 if full else None
-        pairs = [(float(r["steps"]), full_steps[episode_key(r)]) for r in rows
-                 if str(r["planner"]) == variant.label and episode_key(r) in full_steps]
+        pairs = [(r, full_rows[episode_key(r)]) for r in rows
+                 if str(r["planner"]) == variant.label and episode_key(r) in full_rows]
         paper = paper_steps.get(variant.name)
         paper_change = (paper - paper_full) / paper_full * 100.0 if paper is not None and paper_full else None
         table.append({"variant": variant.name, "planner": variant.label, "settings": variant.settings, **entry,
@@ -183,14 +182,11 @@ def ablation_table(rows: list[dict], variants: list[Variant], paper_steps: dict)
     return table
 
 
-def change_se(pairs: list[tuple[float, float]]) -> float | None:
-    """Bootstrap standard error (percentage points) of mean(a) / mean(b) - 1 over (a, b) episode
-    pairs, each episode drawn with both of its runs: 10 episodes of 300-1,500 steps leave several
-    points of noise, which a table of changes should say."""
-    if len(pairs) < 2:
-        return None
-    means = resampled_means([np.array(pairs, dtype=np.float64)])[0]
-    return float(((means[:, 0] / means[:, 1] - 1.0) * 100.0).std(ddof=1))
+def change_se(pairs: list[tuple[dict, dict]]) -> float | None:
+    """Bootstrap standard error (percentage points) of the change in mean steps over (variant,
+    full) episode pairs, ``ncm compare``'s paired resampling: 10 episodes of 300-1,500 steps leave
+    several points of noise, which a table of changes should say."""
+    return 100.0 * bootstrap_se([pairs]) if len(pairs) >= 2 else None
 
 
 def ablation_markdown(table: list[dict], skipped: list[str]) -> str:

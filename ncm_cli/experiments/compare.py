@@ -104,7 +104,7 @@ def _difference(label: str, rows: list[dict], ref_label: str, ref_rows: list[dic
         return {"candidate": label, "reference": ref_label, "episodes": 0, "delta": None, "delta_se": None}
     steps = [np.array([[float(r["steps"]) for r in triple] for triple in shared[b]]) for b in sorted(shared)]
     delta = float(np.mean([s[:, 0].mean() / s[:, 2].mean() - s[:, 1].mean() / s[:, 2].mean() for s in steps]))
-    samples = np.mean([(m[:, 0] - m[:, 1]) / m[:, 2] for m in resampled_means(steps)], axis=0)
+    samples = np.mean([(m[:, 0] - m[:, 1]) / m[:, 2] for m in _resampled_means(steps)], axis=0)
     return {"candidate": label, "reference": ref_label, "episodes": int(sum(len(s) for s in steps)),
             "delta": delta, "delta_se": float(samples.std(ddof=1))}
 
@@ -154,7 +154,7 @@ def _compare_one(label: str, rows: list[dict], base: dict[tuple, dict]) -> dict:
         "paired": sum(r["episodes"] for r in by_bin),
         "unpaired": unpaired,
         "score": score,
-        "score_se": _bootstrap_se([pairs[b] for b in bins]) if by_bin else None,
+        "score_se": bootstrap_se([pairs[b] for b in bins]) if by_bin else None,
         "bins": by_bin,
         "all": overall,
     }
@@ -170,12 +170,12 @@ def _tail(rows: list[dict]) -> float | None:
     return float(np.mean(tails)) if tails else None
 
 
-def _bootstrap_se(bins: list[list[tuple[dict, dict]]]) -> float:
+def bootstrap_se(bins: list[list[tuple[dict, dict]]]) -> float:
     steps = [np.array([[float(a["steps"]), float(b["steps"])] for a, b in p]) for p in bins]
-    return float(np.mean([m[:, 0] / m[:, 1] for m in resampled_means(steps)], axis=0).std(ddof=1))
+    return float(np.mean([m[:, 0] / m[:, 1] for m in _resampled_means(steps)], axis=0).std(ddof=1))
 
 
-def resampled_means(bins: list[np.ndarray]) -> list[np.ndarray]:
+def _resampled_means(bins: list[np.ndarray]) -> list[np.ndarray]:
     """Per bin (an episodes x runs array of steps), the runs' mean steps over each of
     ``BOOTSTRAP_SAMPLES`` resamples of the bin's episodes: (samples, runs). An episode is drawn
     with all its runs at once, so what a scene does to all of them alike stays paired."""
