@@ -17,7 +17,17 @@ from ncm_cli.ncm.graph import GraphInput
 from ncm_cli.ncm.planner import actor_from_cfg
 from ncm_cli.train.checkpoint import read_checkpoint, restore, save_checkpoint
 from ncm_cli.train.critic import CHANNELS, SCALARS, Critic, critic_obs
-from ncm_cli.train.ppo import PPOSettings, RolloutBatch, chunks, clipped_objective, cycle_discounts, gae, ppo_update
+from ncm_cli.train.ppo import (
+    PPOSettings,
+    RolloutBatch,
+    chunks,
+    clipped_objective,
+    cycle_discounts,
+    decision_weights,
+    gae,
+    ppo_losses,
+    ppo_update,
+)
 from ncm_cli.ncm.io import model_payload
 from ncm_cli.train.rollout import cycle_rewards, rollout_episode, weights_as_bytes
 from ncm_cli.train.trainer import Trainer, check_training_scenes, train_cli, train_overrides
@@ -145,7 +155,7 @@ def synthetic_batch(cfg, n=24, seed=0) -> RolloutBatch:
     from ncm_cli.ncm.planner import Decision
 
     records = [Decision(0, g, a, 0.0) for g, a in zip(graphs, actions)]
-    batch = RolloutBatch(records, logp, maps, torch.rand(n, SCALARS), values, adv, adv + values)
+    batch = RolloutBatch(records, logp, maps, torch.rand(n, SCALARS), values, adv, adv + values, torch.ones(n))
     return actor, batch
 
 
@@ -169,6 +179,32 @@ def test_ppo_update_changes_parameters_and_lowers_the_loss(cfg):
     assert any(not torch.equal(a, b) for a, b in zip(before, actor.parameters()))
     assert any(not torch.equal(a, b) for a, b in zip(critic_before, critic.parameters()))
     assert {"pg_loss", "v_loss", "entropy", "approx_kl", "clipfrac", "explained_var", "grad_norm"} <= set(stats)
+
+
+def test_decision_weights_give_each_episode_its_share():
+    assert np.array_equal(decision_weights([3, 0, 5], 0.0), np.ones(8))
+    w = decision_weights([2, 0, 6, 20], 1.0)
+    assert len(w) == 28 and w.mean() == pytest.approx(1.0)
+    sums = [w[:2].sum(), w[2:8].sum(), w[8:].sum()]
+    assert sums == pytest.approx([28 / 3] * 3)
+    w = decision_weights([4, 16], 0.5)
+    assert w[0] / w[-1] == pytest.approx(2.0)
+    assert decision_weights([0, 0], 1.0).size == 0
+
+
+def test_the_policy_loss_is_the_weighted_sum_of_each_decisions_loss(cfg):
+    actor, data = synthetic_batch(cfg, n=6)
+    critic = Critic.from_cfg(cfg.train)
+    settings = PPOSettings.from_cfg(cfg.train)
+    idx = np.arange(6)
+    with torch.no_grad():
+        alone = [ppo_losses(actor, critic, data, np.array([i]), data.advantages[i : i + 1], settings, 1)[1]["pg_loss"]
+                 for i in idx]
+        weights = [0.0, 2.0, 0.5, 1.0, 0.0, 2.5]
+        data.weights = torch.tensor(weights)
+        together = ppo_losses(actor, critic, data, idx, data.advantages, settings, 6)[1]["pg_loss"]
+    assert together == pytest.approx(sum(w * a for w, a in zip(weights, alone)), rel=1e-4, abs=1e-6)
+    assert sum(w * a for w, a in zip(weights, alone)) != pytest.approx(sum(alone), rel=1e-3)
 
 
 def test_chunks_cover_the_minibatch_within_budget():
@@ -326,6 +362,10 @@ def assert_train_refuses_in_one_line(tmp_path, override: str, message: str) -> N
 @pytest.mark.skipif(torch.cuda.is_available(), reason="needs a machine without a CUDA GPU")
 def test_training_on_cuda_without_a_gpu_is_one_line_before_any_rollout(tmp_path):
     assert_train_refuses_in_one_line(tmp_path, "train.device=cuda", "train.device=cuda")
+
+
+def test_an_episode_weight_outside_0_1_is_one_line_before_any_rollout(tmp_path):
+    assert_train_refuses_in_one_line(tmp_path, "train.episode_weight=2", "train.episode_weight must be in [0, 1]")
 
 
 def test_a_negative_snapshot_interval_is_one_line_before_any_rollout(tmp_path):

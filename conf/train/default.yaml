@@ -52,6 +52,9 @@ ent_coef: 1.0e-4              # entropy bonus weight
 vf_coef: 3.0                  # value loss weight
 max_grad_norm: 0.5            # global gradient-norm clip
 norm_adv: true                # advantages normalised per mini-batch
+episode_weight: 0.0           # policy-loss weight of a decision ∝ (decisions of its episode) ** -this: 0 weighs
+                              # every decision alike (long episodes dominate: mp3d-large holds half of them),
+                              # 1 every episode alike, whatever its length
 target_kl: null               # stop the epochs early above this approx KL (null: never)
 chunk_elements: 3000000       # padded activations per forward chunk (bounds learner memory)
 

@@ -51,6 +51,7 @@ class PPOSettings:
     target_kl: float | None
     chunk_elements: int
     device: str = "cpu"
+    episode_weight: float = 0.0  # policy-loss weight of a decision ∝ (its episode's decisions) ** -this
 
     @staticmethod
     def from_cfg(t: DictConfig) -> "PPOSettings":
@@ -70,6 +71,7 @@ class PPOSettings:
             chunk_elements=int(t.chunk_elements),
             # Run configs stored before the key existed trained on the CPU.
             device=learner_device(str(t.get("device", "cpu"))),
+            episode_weight=episode_weight(t),
         )
 
 
@@ -114,6 +116,26 @@ def gamma_steps(t: DictConfig) -> float | None:
     return float(value)
 
 
+def episode_weight(t: DictConfig) -> float:
+    """``train.episode_weight``; run configs stored before the key existed weighed every decision alike."""
+    value = float(t.get("episode_weight", 0.0))
+    if not 0.0 <= value <= 1.0:
+        raise NcmError(f"train.episode_weight must be in [0, 1] (0: every decision alike, 1: every episode alike), got {value}")
+    return value
+
+
+def decision_weights(decisions_per_episode: list[int], power: float) -> np.ndarray:
+    """One weight per decision, (its episode's decision count) ** -power, scaled to mean 1.
+
+    PPO's loss is a mean over decisions, so a 3,000-step episode of 400 decisions outweighs a
+    100-step one of 20 by 20 to 1; power 1 gives every episode the same total weight."""
+    counts = np.asarray([n for n in decisions_per_episode if n > 0], dtype=np.float64)
+    if counts.size == 0:
+        return np.zeros(0)
+    w = np.repeat(counts ** -power, counts.astype(np.int64))
+    return w / w.mean()
+
+
 def cycle_discounts(gamma: float, lam: float, cycle_steps: np.ndarray, per_steps: float | None
                     ) -> tuple[np.ndarray, np.ndarray]:
     """Per-decision gamma and lambda: as given (``per_steps`` None), or raised to the cycle's length
@@ -151,15 +173,18 @@ class RolloutBatch:
     values: torch.Tensor  # (n,) old values
     advantages: torch.Tensor
     returns: torch.Tensor
+    weights: torch.Tensor  # (n,) policy-loss weight per decision, mean 1 (``decision_weights``)
 
     def __len__(self) -> int:
         return len(self.records)
 
     @staticmethod
     def from_episodes(episodes: list[EpisodeRollout], critic: Critic | None, gamma: float, lam: float,
-                      policy=None, gamma_steps: float | None = None) -> "RolloutBatch":
+                      policy=None, gamma_steps: float | None = None, episode_weight: float = 0.0
+                      ) -> "RolloutBatch":
         """``critic`` values the decisions, or ``policy`` does (one with its own critic; ``critic`` None).
-        ``gamma_steps``: gamma and lam apply per this many steps of each decision's cycle."""
+        ``gamma_steps``: gamma and lam apply per this many steps of each decision's cycle.
+        ``episode_weight``: the power of ``decision_weights``."""
         records, logps, maps, scalars, values, advs = [], [], [], [], [], []
         with torch.no_grad():
             for ep in episodes:
@@ -189,6 +214,7 @@ class RolloutBatch:
             values=torch.from_numpy(val).float(),
             advantages=torch.from_numpy(adv).float(),
             returns=torch.from_numpy(adv + val).float(),
+            weights=torch.from_numpy(decision_weights([ep.decisions for ep in episodes], episode_weight)).float(),
         )
 
 
@@ -225,7 +251,9 @@ def padded_actions(actions: list[np.ndarray]) -> torch.Tensor:
 def ppo_losses(actor, critic: Critic | None, data: RolloutBatch, idx: np.ndarray, adv: torch.Tensor,
                s: PPOSettings, denom: int) -> tuple[torch.Tensor, dict]:
     """Loss of the decisions ``idx`` (summed, divided by ``denom``) and their statistics (sums),
-    computed on the device the policy (``actor``: a policy or a NeuralCoMapping ``Actor``) is on."""
+    computed on the device the policy (``actor``: a policy or a NeuralCoMapping ``Actor``) is on.
+    The policy and entropy terms are weighed by ``data.weights``; the value loss is not, since
+    every decision's value enters the advantages of its episode."""
     policy = as_policy(actor)
     device = next(policy.module.parameters()).device
     new_logp, entropy, value = policy.evaluate([data.records[i] for i in idx], device)
@@ -233,7 +261,8 @@ def ppo_losses(actor, critic: Critic | None, data: RolloutBatch, idx: np.ndarray
     adv = adv.to(device)
     logratio = new_logp - data.log_probs[t].to(device)
     ratio = logratio.exp()
-    pg = torch.max(-adv * ratio, -adv * ratio.clamp(1.0 - s.clip, 1.0 + s.clip))
+    weight = data.weights[t].to(device)
+    pg = torch.max(-adv * ratio, -adv * ratio.clamp(1.0 - s.clip, 1.0 + s.clip)) * weight
     if value is None:
         value = critic(data.maps[t].to(device), data.scalars[t].to(device))
     ret = data.returns[t].to(device)
@@ -243,7 +272,7 @@ def ppo_losses(actor, critic: Critic | None, data: RolloutBatch, idx: np.ndarray
         clipped = old + (value - old).clamp(-s.clip, s.clip)
         v_loss = torch.max(v_loss, (clipped - ret) ** 2)
     v_loss = 0.5 * v_loss
-    loss = (pg.sum() - s.ent_coef * entropy.sum() + s.vf_coef * v_loss.sum()) / denom
+    loss = (pg.sum() - s.ent_coef * (entropy * weight).sum() + s.vf_coef * v_loss.sum()) / denom
     with torch.no_grad():
         stats = {
             "pg_loss": float(pg.sum()),
