@@ -29,7 +29,7 @@ from ncm_cli.train.ppo import (
     ppo_update,
 )
 from ncm_cli.ncm.io import model_payload
-from ncm_cli.train.rollout import cycle_rewards, rollout_episode, weights_as_bytes
+from ncm_cli.train.rollout import EpisodeRollout, cycle_rewards, rollout_episode, weights_as_bytes
 from ncm_cli.train.trainer import Trainer, check_training_scenes, train_cli, train_overrides
 from ncm_cli.experiments import runio
 from ncm_cli.types import GridGeometry, OccupancyMap
@@ -195,16 +195,46 @@ def test_decision_weights_give_each_episode_its_share():
 def test_the_policy_loss_is_the_weighted_sum_of_each_decisions_loss(cfg):
     actor, data = synthetic_batch(cfg, n=6)
     critic = Critic.from_cfg(cfg.train)
-    settings = PPOSettings.from_cfg(cfg.train)
+    # No value term, a large entropy term: the loss is the policy and entropy terms alone.
+    settings = replace(PPOSettings.from_cfg(cfg.train), vf_coef=0.0, ent_coef=0.5)
     idx = np.arange(6)
     with torch.no_grad():
-        alone = [ppo_losses(actor, critic, data, np.array([i]), data.advantages[i : i + 1], settings, 1)[1]["pg_loss"]
-                 for i in idx]
+        alone = [ppo_losses(actor, critic, data, np.array([i]), data.advantages[i : i + 1], settings, 1)[1] for i in idx]
         weights = [0.0, 2.0, 0.5, 1.0, 0.0, 2.5]
         data.weights = torch.tensor(weights)
-        together = ppo_losses(actor, critic, data, idx, data.advantages, settings, 6)[1]["pg_loss"]
-    assert together == pytest.approx(sum(w * a for w, a in zip(weights, alone)), rel=1e-4, abs=1e-6)
-    assert sum(w * a for w, a in zip(weights, alone)) != pytest.approx(sum(alone), rel=1e-3)
+        loss, together = ppo_losses(actor, critic, data, idx, data.advantages, settings, 6)
+    weighted_pg = sum(w * a["pg_loss"] for w, a in zip(weights, alone))
+    weighted_entropy = sum(w * a["entropy"] for w, a in zip(weights, alone))
+    assert together["pg_loss"] == pytest.approx(weighted_pg, rel=1e-4, abs=1e-6)
+    assert weighted_pg != pytest.approx(sum(a["pg_loss"] for a in alone), rel=1e-3)
+    assert float(loss) == pytest.approx((weighted_pg - 0.5 * weighted_entropy) / 6, rel=1e-4, abs=1e-6)
+
+
+class _ZeroValues:
+    """A stand-in policy with its own critic that values every state 0."""
+
+    def values(self, records):
+        return np.zeros(len(records))
+
+
+def _episode(decisions: int) -> EpisodeRollout:
+    return EpisodeRollout(
+        scene="s", seed=0, records=[("decision", decisions, k) for k in range(decisions)],
+        log_probs=np.zeros(decisions), maps=np.zeros((decisions, 1, 2, 2), dtype=np.uint8),
+        scalars=np.zeros((decisions, 1), dtype=np.float32), rewards=np.ones(decisions),
+        final_map=np.zeros((1, 2, 2), dtype=np.uint8), final_scalars=np.zeros(1, dtype=np.float32),
+        terminal=True, result={}, wall_s=0.0, final_record=("end", decisions), cycle_steps=np.full(decisions, 5),
+    )
+
+
+def test_a_rollout_batch_weighs_each_episodes_records_by_its_length():
+    episodes = [_episode(2), _episode(0), _episode(6)]
+    batch = RolloutBatch.from_episodes(episodes, None, 0.99, 0.95, policy=_ZeroValues(), weight_power=1.0)
+    assert [r[1] for r in batch.records] == [2, 2] + [6] * 6
+    assert batch.weights.tolist() == pytest.approx([2.0] * 2 + [2 / 3] * 6)
+    plain = RolloutBatch.from_episodes(episodes, None, 0.99, 0.95, policy=_ZeroValues())
+    assert plain.weights.tolist() == [1.0] * 8
+    assert torch.equal(plain.advantages, batch.advantages)
 
 
 def test_chunks_cover_the_minibatch_within_budget():
@@ -288,7 +318,7 @@ def test_init_from_a_training_checkpoint_starts_actor_and_critic(cfg, tmp_path):
     assert not all(torch.equal(a, b) for a, b in zip(critic.parameters(), from_model.critic.parameters()))
 
 
-def test_tiny_training_run_then_resume(tmp_path):
+def test_tiny_training_run_then_resume(tmp_path, monkeypatch):
     run = tmp_path / "run"
     cfg = compose(train_overrides(TINY + ["train.updates=1", "train.device=cpu", f"out={run}"]))
     assert train_cli(cfg) == run
@@ -305,8 +335,17 @@ def test_tiny_training_run_then_resume(tmp_path):
         train_cli(None, resume_dir=run, overrides=["train.no_such_key=3"])
 
     assert not list(run.glob("model_u*.pt"))  # train.snapshot_every 0: model.pt alone
+    powers = []
+    build = RolloutBatch.from_episodes
+
+    def spy(*args, **kwargs):
+        powers.append(kwargs.get("weight_power"))
+        return build(*args, **kwargs)
+
+    monkeypatch.setattr(RolloutBatch, "from_episodes", staticmethod(spy))
     train_cli(None, resume_dir=run, overrides=[f"resume={run}", "train.updates=2", "train.lr_actor=1.0e-4",
-                                               "train.snapshot_every=2", "train.gamma_steps=25"])
+                                               "train.snapshot_every=2", "train.gamma_steps=25", "train.episode_weight=0.5"])
+    assert powers == [0.5]  # the resumed run's update built its batch with the new power
     rows = runio.read_csv(run / "metrics.csv")
     assert [r["update"] for r in rows] == ["1", "2"]
     assert [p.name for p in run.glob("model_u*.pt")] == ["model_u2.pt"]

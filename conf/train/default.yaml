@@ -53,8 +53,8 @@ vf_coef: 3.0                  # value loss weight
 max_grad_norm: 0.5            # global gradient-norm clip
 norm_adv: true                # advantages normalised per mini-batch
 episode_weight: 0.0           # policy-loss weight of a decision ∝ (decisions of its episode) ** -this: 0 weighs
-                              # every decision alike (long episodes dominate: mp3d-large holds half of them),
-                              # 1 every episode alike, whatever its length
+                              # every decision alike (long episodes dominate a mixed-bin batch), 1 every episode
+                              # alike. Advantages stay normalised unweighted; the pg_loss of metrics.csv is weighted
 target_kl: null               # stop the epochs early above this approx KL (null: never)
 chunk_elements: 3000000       # padded activations per forward chunk (bounds learner memory)
 

@@ -51,7 +51,9 @@ class PPOSettings:
     target_kl: float | None
     chunk_elements: int
     device: str = "cpu"
-    episode_weight: float = 0.0  # policy-loss weight of a decision ∝ (its episode's decisions) ** -this
+    # The power p of ``decision_weights``: long episodes hold most decisions, while the selection
+    # score weighs every size bin alike.
+    episode_weight_power: float = 0.0
 
     @staticmethod
     def from_cfg(t: DictConfig) -> "PPOSettings":
@@ -71,7 +73,7 @@ class PPOSettings:
             chunk_elements=int(t.chunk_elements),
             # Run configs stored before the key existed trained on the CPU.
             device=learner_device(str(t.get("device", "cpu"))),
-            episode_weight=episode_weight(t),
+            episode_weight_power=episode_weight_power(t),
         )
 
 
@@ -116,7 +118,7 @@ def gamma_steps(t: DictConfig) -> float | None:
     return float(value)
 
 
-def episode_weight(t: DictConfig) -> float:
+def episode_weight_power(t: DictConfig) -> float:
     """``train.episode_weight``; run configs stored before the key existed weighed every decision alike."""
     value = float(t.get("episode_weight", 0.0))
     if not 0.0 <= value <= 1.0:
@@ -128,7 +130,8 @@ def decision_weights(decisions_per_episode: list[int], power: float) -> np.ndarr
     """One weight per decision, (its episode's decision count) ** -power, scaled to mean 1.
 
     PPO's loss is a mean over decisions, so a 3,000-step episode of 400 decisions outweighs a
-    100-step one of 20 by 20 to 1; power 1 gives every episode the same total weight."""
+    100-step one of 20 by 20 to 1; power 1 gives every episode the same total weight. Episodes
+    without a decision add no records to a batch, so they get no weights either."""
     counts = np.asarray([n for n in decisions_per_episode if n > 0], dtype=np.float64)
     if counts.size == 0:
         return np.zeros(0)
@@ -173,18 +176,18 @@ class RolloutBatch:
     values: torch.Tensor  # (n,) old values
     advantages: torch.Tensor
     returns: torch.Tensor
-    weights: torch.Tensor  # (n,) policy-loss weight per decision, mean 1 (``decision_weights``)
+    weights: torch.Tensor  # (n,) per decision, mean 1: ``decision_weights`` (all 1 unless train.episode_weight > 0)
 
     def __len__(self) -> int:
         return len(self.records)
 
     @staticmethod
     def from_episodes(episodes: list[EpisodeRollout], critic: Critic | None, gamma: float, lam: float,
-                      policy=None, gamma_steps: float | None = None, episode_weight: float = 0.0
+                      policy=None, gamma_steps: float | None = None, weight_power: float = 0.0
                       ) -> "RolloutBatch":
         """``critic`` values the decisions, or ``policy`` does (one with its own critic; ``critic`` None).
         ``gamma_steps``: gamma and lam apply per this many steps of each decision's cycle.
-        ``episode_weight``: the power of ``decision_weights``."""
+        ``weight_power``: the power of ``decision_weights``."""
         records, logps, maps, scalars, values, advs = [], [], [], [], [], []
         with torch.no_grad():
             for ep in episodes:
@@ -214,7 +217,7 @@ class RolloutBatch:
             values=torch.from_numpy(val).float(),
             advantages=torch.from_numpy(adv).float(),
             returns=torch.from_numpy(adv + val).float(),
-            weights=torch.from_numpy(decision_weights([ep.decisions for ep in episodes], episode_weight)).float(),
+            weights=torch.from_numpy(decision_weights([ep.decisions for ep in episodes], weight_power)).float(),
         )
 
 

@@ -342,7 +342,7 @@ class Trainer:
         torch.set_num_threads(int(threads) if threads is not None else max(1, default_workers() // 2))
         data = RolloutBatch.from_episodes(
             episodes, self.critic, self.settings.gamma, self.settings.gae_lambda, self.policy, self.settings.gamma_steps,
-            self.settings.episode_weight,
+            weight_power=self.settings.episode_weight_power,
         )
         stats = ppo_update(self.policy, self.critic, self.optimizer, data, self.settings, self.rng)
         t2 = time.perf_counter()
