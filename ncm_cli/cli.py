@@ -220,7 +220,7 @@ def ablate_command(
     model and that variant only; with no such argument, the variants of `ablate.variants`.
     `resume=<run dir>` continues an interrupted run.
     """
-    from ncm_cli.config import compose, group_choices, to_yaml
+    from ncm_cli.config import compose, group_choices, override_key, to_yaml
     from ncm_cli.experiments.ablate import (SELECTOR_KEYS, ablate_variants, check_full_model, run_ablate,
                                             split_selectors, variant_configs)
 
@@ -228,7 +228,7 @@ def ablate_command(
     run_dir, given = _resume_overrides(given, "ablate")
     named, rest = split_selectors(given)
     for item in rest:
-        key = item.lstrip("+~").split("=", 1)[0]
+        key = override_key(item)
         if key == "planner" and item != "planner=ncm":
             raise NcmError("ncm ablate evaluates planner=ncm and its variants; use ncm eval for other planners")
         if key in {f"planner.{k}" for k in SELECTOR_KEYS}:

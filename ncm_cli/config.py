@@ -37,14 +37,18 @@ def compose(overrides: list[str] | None = None, config_name: str = "config") -> 
     return cfg
 
 
+def override_key(item: str) -> str:
+    """The key of a Hydra override (``+a.b=1``, ``~a.b``, ``a.b=1``): ``a.b``."""
+    return item.partition("=")[0].lstrip("+~")
+
+
 def _check_switches(cfg: DictConfig, overrides: list[str], config_name: str) -> None:
     """A word given to a true/false key (``planner.history=flase``) is bad input: the code's
     ``bool(...)`` would read any word as true."""
     groups = set(_groups())
     words, group_choices_given = [], []
     for item in overrides:
-        key, sep, _ = item.partition("=")
-        key = key.lstrip("+~")
+        key, sep = override_key(item), "=" in item
         if key in groups:
             group_choices_given.append(item)
         elif sep and isinstance(OmegaConf.select(cfg, key, default=None), str):

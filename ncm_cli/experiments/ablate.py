@@ -23,6 +23,7 @@ from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
+from ncm_cli.config import override_key
 from ncm_cli.errors import NcmError
 from ncm_cli.experiments import plots, runio
 from ncm_cli.experiments.compare import bootstrap_se, episode_key
@@ -93,7 +94,7 @@ def ablate_variants(base: DictConfig, named: list[Variant] | None) -> list[Varia
 
 def check_full_model(base: DictConfig, overrides: list[str]) -> None:
     """``planner.checkpoint=`` given where the full variant names its own model would be ignored."""
-    given = [o for o in overrides if o.lstrip("+~").split("=", 1)[0] == "planner.checkpoint"]
+    given = [o for o in overrides if override_key(o) == "planner.checkpoint"]
     full = next(v for v in configured_variants(base) if v.name == BASELINE)
     if given and "checkpoint" in full.settings:
         raise NcmError(f"{given[0]} does not apply: the ablation set compares its own models "
@@ -189,21 +190,21 @@ def change_se(pairs: list[tuple[dict, dict]]) -> float | None:
     return 100.0 * bootstrap_se([pairs]) if len(pairs) >= 2 else None
 
 
+def _pct(value: float | None) -> str:
+    return "" if value is None else f"{value:+.1f}%"
+
+
 def ablation_markdown(table: list[dict], skipped: list[str]) -> str:
     lines = [
         "| variant | episodes | complete | coverage % | steps | change vs full (± bootstrap SE) | paper: change vs full |",
         "|---|---:|---:|---:|---:|---:|---:|",
     ]
-
-    def pct(value):
-        return "" if value is None else f"{value:+.1f}%"
-
     for r in table:
         se = r.get("steps_change_se_pct")
         spread = "" if se is None else f" ± {se:.1f}"
         lines.append(
             f"| {r['variant']} | {r['episodes']} | {r['complete']} | {r['coverage_pct']:.1f} | {r['steps']:.1f} "
-            f"| {pct(r['steps_change_pct_vs_full'])}{spread} | {pct(r['paper_steps_change_pct_vs_full'])} |"
+            f"| {_pct(r['steps_change_pct_vs_full'])}{spread} | {_pct(r['paper_steps_change_pct_vs_full'])} |"
         )
     if skipped:
         lines += ["", "Skipped:", *(f"- {line}" for line in skipped)]
@@ -245,8 +246,6 @@ def _rich_table(table: list[dict]):
         se = r.get("steps_change_se_pct")
         out.add_row(
             r["variant"], str(r["episodes"]), str(r["complete"]), f"{r['coverage_pct']:.1f}", f"{r['steps']:.1f}",
-            "" if r["steps_change_pct_vs_full"] is None else f"{r['steps_change_pct_vs_full']:+.1f}%",
-            "" if se is None else f"{se:.1f}",
-            "" if r["paper_steps_change_pct_vs_full"] is None else f"{r['paper_steps_change_pct_vs_full']:+.1f}%",
+            _pct(r["steps_change_pct_vs_full"]), "" if se is None else f"{se:.1f}", _pct(r["paper_steps_change_pct_vs_full"]),
         )
     return out
