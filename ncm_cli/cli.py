@@ -163,6 +163,27 @@ def train_command(
     train_cli(cfg)
 
 
+@app.command("average")
+def average_command(
+    models: List[Path] = typer.Argument(..., help="Model files or training checkpoints of one architecture, fine-tuned from one parent."),
+    out: Path = typer.Option(..., "--out", "-o", help="The averaged model file to write."),
+    parent: Optional[Path] = typer.Option(None, "--parent", help="The model they were fine-tuned from: also print each one's step from it and the cosines between the steps."),
+) -> None:
+    """Average NeuralCoMapping actors weight by weight (a uniform model soup of PPO fine-tunes that
+    share a parent); the file runs as planner.checkpoint=<out> and records its sources."""
+    from ncm_cli.ncm.average import average_models, steps_from_parent
+
+    models = list(models)
+    spread = steps_from_parent(models, parent) if parent is not None else None
+    payload = average_models(models, out, parent)
+    if spread is not None:
+        typer.echo(f"weight norm of the parent {parent}: {spread['parent_norm']:.3f}")
+        for i, (path, norm) in enumerate(zip(models, spread["step_norm"])):
+            cosines = " ".join(f"{c:+.2f}" for c in spread["cosine"][i])
+            typer.echo(f"  [{i}] {path}: step {norm:.3f}, cosine to [0..{len(models) - 1}]: {cosines}")
+    typer.echo(f"wrote {out}: the mean of {len(payload['averaged_from'])} models")
+
+
 def _eval_planners(given: list[str]) -> list[str]:
     from ncm_cli.config import compose
 

@@ -134,6 +134,8 @@ def test_bad_input_is_one_line_and_exit_2(args, needle):
         (("eval", "resume=/nonexistent/run", "sim=grid"), "drop 'sim=grid'"),
         (("eval", "planner=greedy", "planner.label=a_b"), "planner label 'a_b'"),
         (("train", "sim=foo"), "unknown sim 'foo'"),
+        (("average", "/nonexistent/a.pt", "/nonexistent/b.pt", "--out", "/nonexistent/c.pt"), "/nonexistent/a.pt does not exist"),
+        (("average", "a.pt", "--out", "c.pt"), "at least two"),
     ],
 )
 def test_experiment_commands_reject_bad_input_in_one_line(args, needle):

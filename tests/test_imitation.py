@@ -114,18 +114,21 @@ def test_warm_start_then_ppo_saves_resumes_and_records_the_teacher_beside_the_st
     cfg = cfg_of("train.warmstart_iterations=2", "train.warmstart_episodes=2", "train.updates=1",
                  "train.episodes_per_update=1", "train.minibatches=2", "train.epochs=1", "train.device=cpu",
                  f"out={run}")
-    # Stop after the first warm-start iteration, as an interrupted run would.
+    # updates=0: the warm start alone (one iteration here), its actor in model.pt, no PPO update.
     first = OmegaConf.merge(cfg, {"train": {"warmstart_iterations": 1, "updates": 0}})
-    with pytest.raises(NcmError):  # updates=0 is refused before anything runs
-        train_cli(first)
-    first = OmegaConf.merge(cfg, {"train": {"warmstart_iterations": 1}})
     train_cli(first)
     rows = runio.read_csv(run / "warmstart.csv")
     assert [r["iteration"] for r in rows] == ["1"]
     assert float(rows[0]["teacher_steps_mean"]) > 0 and float(rows[0]["student_steps_mean"]) > 0
     assert 0.0 <= float(rows[0]["agreement"]) <= 1.0
-    assert read_checkpoint(run)["counters"]["update"] == 1
+    assert read_checkpoint(run)["counters"]["update"] == 0
     assert read_checkpoint(run)["counters"]["warmstart_iteration"] == 1
+    assert (run / "model.pt").is_file() and not (run / "metrics.csv").exists()
+    # On resume the warm start goes on to its new count, then PPO runs.
+    train_cli(None, resume_dir=run, overrides=["train.updates=1", "train.warmstart_iterations=2"])
+    assert [r["iteration"] for r in runio.read_csv(run / "warmstart.csv")] == ["1", "2"]
+    assert read_checkpoint(run)["counters"]["update"] == 1
+    assert read_checkpoint(run)["counters"]["warmstart_iteration"] == 2
 
 
 def test_resume_goes_on_with_the_next_warm_start_iteration(tmp_path):
@@ -159,6 +162,7 @@ def test_resume_goes_on_with_the_next_warm_start_iteration(tmp_path):
         ("train.warmstart=nope", "nope"),
         ("train.warmstart_episodes=3", "must be even"),
         ("train.warmstart_iterations=0", "train.warmstart_iterations must be >= 1"),
+        ("train.updates=-1", "0 only with train.warmstart"),
     ],
 )
 def test_bad_warm_start_settings_are_one_line(tmp_path, override, message):

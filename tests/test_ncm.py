@@ -610,6 +610,99 @@ def test_checkpoint_round_trip_and_errors(base_cfg, tmp_path, monkeypatch):
         make_planner(planner_cfg(base_cfg))
 
 
+def test_an_average_of_models_is_their_mean_and_runs_as_a_planner(base_cfg, tmp_path, capsys):
+    import hashlib
+
+    from ncm_cli.cli import main
+    from ncm_cli.ncm.average import average_models
+
+    models = [actor(base_cfg, seed=s) for s in (1, 2, 3)]
+    paths = [tmp_path / f"m{s}.pt" for s in (1, 2, 3)]
+    for model, path in zip(models, paths):
+        ncm_io.save_model(model, path)
+    out = tmp_path / "soup" / "mean.pt"
+    payload = average_models(paths, out)
+    assert payload["averaged_from"] == [{"path": str(p), "sha256": hashlib.sha256(p.read_bytes()).hexdigest()} for p in paths]
+    assert all(value.dtype == torch.float32 for value in payload["actor"].values())
+    planner = make_planner(planner_cfg(base_cfg, checkpoint=str(out)))
+    states = [m.state_dict() for m in models]
+    for name, value in planner.actor.state_dict().items():
+        torch.testing.assert_close(value, (states[0][name] + states[1][name] + states[2][name]) / 3)
+    # The mean is not one of its models in disguise: it decides otherwise than the first.
+    g = random_graph(np.random.default_rng(4), 3, 9, 2, 3)
+    with torch.no_grad():
+        assert not torch.allclose(planner.actor.log_assignment(collate([g])), models[0].log_assignment(collate([g])))
+
+    # The command line writes the same bytes, so an average is reproducible from its command.
+    with pytest.raises(SystemExit) as done:
+        main(["average", *map(str, paths), "--out", str(tmp_path / "cli.pt")])
+    assert done.value.code == 0
+    assert (tmp_path / "cli.pt").read_bytes() == out.read_bytes()
+    capsys.readouterr()
+    with pytest.raises(SystemExit):
+        main(["average", *map(str, paths), "--parent", str(paths[0]), "--out", str(tmp_path / "cli2.pt")])
+    printed = capsys.readouterr().out
+    assert f"[0] {paths[0]}: step 0.000" in printed and "wrote" in printed
+
+
+def test_steps_from_the_parent_give_their_lengths_and_directions(base_cfg, tmp_path):
+    from ncm_cli.ncm.average import steps_from_parent
+
+    parent = actor(base_cfg, seed=1)
+    direction = {k: torch.randn_like(v) for k, v in parent.state_dict().items()}
+    paths = []
+    for i, scale in enumerate((1.0, 2.0, -1.0)):
+        child = actor(base_cfg, seed=1)
+        child.load_state_dict({k: v + scale * direction[k] for k, v in parent.state_dict().items()})
+        paths.append(tmp_path / f"c{i}.pt")
+        ncm_io.save_model(child, paths[-1])
+    ncm_io.save_model(parent, tmp_path / "parent.pt")
+    spread = steps_from_parent(paths, tmp_path / "parent.pt")
+    length = float(torch.cat([d.flatten() for d in direction.values()]).norm())
+    np.testing.assert_allclose(spread["step_norm"], [length, 2 * length, length], rtol=1e-4)
+    np.testing.assert_allclose(spread["cosine"], [[1, 1, -1], [1, 1, -1], [-1, -1, 1]], atol=1e-4)
+    assert spread["parent_norm"] > 0
+
+
+def test_models_that_cannot_be_averaged_are_one_line_errors(base_cfg, tmp_path):
+    from ncm_cli.ncm.average import average_models, steps_from_parent
+
+    a, b = tmp_path / "a.pt", tmp_path / "b.pt"
+    ncm_io.save_model(actor(base_cfg, seed=1), a)
+    ncm_io.save_model(actor(base_cfg, seed=2, blocks=2), b)
+    copy = tmp_path / "copy.pt"
+    copy.write_bytes(a.read_bytes())
+    ans = tmp_path / "ans.pt"
+    torch.save({**ncm_io.read_payload(a), "policy": "ans_cen"}, ans)
+    out = tmp_path / "out.pt"
+    cases = [
+        ([a], out, None, "at least two"),
+        ([a, a], out, None, "hold the same bytes"),
+        ([a, copy], out, None, "hold the same bytes"),
+        ([a, b], out, None, "planner.blocks"),
+        ([a, tmp_path / "missing.pt"], out, None, "does not exist"),
+        ([a, tmp_path], out, None, "is a folder"),
+        ([a, ans], out, None, "holds a ans_cen model"),
+        ([a, out], out, None, "one of the models"),
+        ([a, copy], tmp_path, None, "is a folder"),
+    ]
+    for paths, target, parent, needle in cases:
+        with pytest.raises(NcmError, match=needle) as err:
+            average_models(paths, target, parent)
+        assert "\n" not in str(err.value)
+    assert not out.exists()
+    with pytest.raises(NcmError, match="not of the architecture of --parent"):
+        steps_from_parent([b], a)
+    # The parent is the file every branch came from: the average must not overwrite it.
+    c, d = tmp_path / "c.pt", tmp_path / "d.pt"
+    ncm_io.save_model(actor(base_cfg, seed=3), c)
+    ncm_io.save_model(actor(base_cfg, seed=4), d)
+    before = a.read_bytes()
+    with pytest.raises(NcmError, match="is the --parent"):
+        average_models([c, d], a, parent=a)
+    assert a.read_bytes() == before
+
+
 def test_network_speed_smoke(base_cfg):
     """Loose bound (shared CI cores); the real figure is `ncm bench plan`."""
     import time

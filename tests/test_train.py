@@ -258,6 +258,8 @@ def test_train_refuses_bad_configs(tmp_path):
         train_cli(compose(train_overrides(["planner=coscan", f"out={tmp_path}"])))
     with pytest.raises(NcmError, match="nothing to learn"):
         train_cli(compose(train_overrides(["planner.affinity=geodesic", f"out={tmp_path}"])))
+    with pytest.raises(NcmError, match="0 only with train.warmstart"):  # no PPO and no warm start: nothing to run
+        train_cli(compose(train_overrides(["train.updates=0", f"out={tmp_path}"])))
     with pytest.raises(NcmError, match="no checkpoint.pt"):
         train_cli(None, resume_dir=tmp_path)
 

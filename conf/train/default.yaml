@@ -6,7 +6,8 @@ scenes: procedural:small,middle,large:0-999   # training scene set (never ../sha
 workers: null                 # rollout processes; null: the CPU count
 episodes_per_update: 12       # whole episodes per PPO update (the paper: 12 parallel workers,
                               # one update per episode each)
-updates: 1000                 # total PPO updates (resume continues up to this)
+updates: 1000                 # total PPO updates (resume continues up to this); 0 with warmstart: the warm
+                              # start alone (resume=... train.updates=N adds PPO later)
 save_every: 10                # checkpoint every this many updates (and at the end)
 snapshot_every: 0             # also keep the actor of every this many updates as model_u<N>.pt (model
                               # selection compares fixed snapshots); 0: only model.pt, the latest

@@ -119,9 +119,11 @@ def validate(cfg: DictConfig) -> None:
     t = cfg.train
     if name != "ncm" and t.get("warmstart") is not None:
         raise NcmError(f"train.warmstart labels mGNN graphs: it is for planner=ncm, not planner={name}")
-    for key in ("episodes_per_update", "updates", "save_every", "epochs", "minibatches", "critic_size"):
+    for key in ("episodes_per_update", "save_every", "epochs", "minibatches", "critic_size"):
         if int(t[key]) < 1:
             raise NcmError(f"train.{key} must be >= 1, got {t[key]}")
+    if int(t.updates) < (0 if t.get("warmstart") is not None else 1):  # 0: the warm start alone, PPO later on resume
+        raise NcmError(f"train.updates must be >= 1 (0 only with train.warmstart: imitation alone), got {t.updates}")
     if int(t.get("snapshot_every") or 0) < 0:
         raise NcmError(f"train.snapshot_every must be >= 0 (0: no snapshots), got {t.snapshot_every}")
     if t.workers is not None and int(t.workers) < 1:
@@ -196,8 +198,9 @@ class Trainer:
         start = int(self.counters["update"])
         self.write_run_config()
         record_command(self.run_dir, start + 1)
+        what = f"updates {start + 1}..{total}" if total > 0 else "the warm start alone (train.updates=0)"
         console.print(
-            f"[bold]ncm train[/]: updates {start + 1}..{total}, {self.t.episodes_per_update} episodes/update on "
+            f"[bold]ncm train[/]: {what}, {self.t.episodes_per_update} episodes/update on "
             f"{self.workers} worker(s), {len(self.specs)} training scene(s), {self.cfg.robots} robots, "
             f"sim={self.cfg.sim.name} -> {self.run_dir}"
         )

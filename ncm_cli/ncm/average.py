@@ -1,0 +1,119 @@
+"""Weight averaging of NeuralCoMapping actors (`ncm average`): a uniform model soup.
+
+PPO fine-tunes started from one parent with a small learning rate and a KL stop move its weights
+a short way each, and on 2 cores their steps are dominated by sampling noise (the measurement:
+docs/design.md, "Averages of fine-tunes"). Averaging such fine-tunes keeps what they share and
+divides what is noise by the square root of their number, without another rollout (Wortsman et
+al., "Model soups", ICML 2022; Izmailov et al., "Averaging weights leads to wider optima", UAI
+2018). The network has no batch statistics (LayerNorm), so the average needs no recalibration.
+
+Averaging models that do not share a parent gives a network that is no one's; the command cannot
+check lineage, only that the architectures, graph inputs and weight shapes agree.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+
+import torch
+
+from ncm_cli.errors import NcmError
+from ncm_cli.ncm.io import FORMAT_VERSION, MODEL_FORMAT, atomic_torch_save, read_payload
+
+
+def file_sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def _actor_part(path: Path) -> dict:
+    if path.is_dir():
+        raise NcmError(f"model {path} is a folder; name its model.pt or checkpoint.pt")
+    payload = read_payload(path, "model")
+    if payload.get("policy", "ncm") != "ncm":
+        raise NcmError(f"ncm average averages NeuralCoMapping models; {path} holds a {payload['policy']} model")
+    if not isinstance(payload.get("arch"), dict) or not isinstance(payload.get("actor"), dict):
+        raise NcmError(f"model {path} has no actor weights")
+    for name, value in payload["actor"].items():
+        if not value.is_floating_point():
+            raise NcmError(f"model {path} has a non-float weight {name}; it cannot be averaged")
+    return payload
+
+
+def average_payload(paths: list[Path]) -> dict:
+    """A model file's payload whose actor weights are the mean of the given models' (model files
+    or training checkpoints, their actor part), with the sources recorded under ``averaged_from``."""
+    paths = [Path(p) for p in paths]
+    if len(paths) < 2:
+        raise NcmError("ncm average needs at least two models")
+    digests = [file_sha256(p) if p.is_file() else None for p in paths]
+    copies = [p for p, d in zip(paths, digests) if d is not None and digests.count(d) > 1]
+    if copies:  # the same path twice, or a copy: a uniform average would weigh that model double
+        raise NcmError(f"ncm average: {copies[0]} and {copies[1]} hold the same bytes; give each model once")
+    first_path, first = paths[0], _actor_part(paths[0])
+    total = {name: value.to(torch.float64) for name, value in first["actor"].items()}
+    for path in paths[1:]:
+        payload = _actor_part(path)
+        if payload["arch"] != first["arch"]:
+            differ = sorted(k for k in set(first["arch"]) | set(payload["arch"]) if first["arch"].get(k) != payload["arch"].get(k))
+            raise NcmError(
+                f"model {path} differs from {first_path} in planner.{', planner.'.join(differ)}: "
+                "only models of one architecture and graph inputs can be averaged"
+            )
+        if payload.get("sinkhorn_iters") != first.get("sinkhorn_iters"):
+            raise NcmError(f"model {path} has sinkhorn_iters {payload.get('sinkhorn_iters')}, {first_path} {first.get('sinkhorn_iters')}")
+        state = payload["actor"]
+        if set(state) != set(total) or any(state[k].shape != total[k].shape or state[k].dtype != first["actor"][k].dtype for k in total):
+            raise NcmError(f"model {path} does not have the weights of {first_path} (names, shapes or types differ)")
+        for name, value in state.items():
+            total[name] += value.to(torch.float64)
+    actor = {name: (total[name] / len(paths)).to(first["actor"][name].dtype) for name in total}
+    return {
+        "format": MODEL_FORMAT,
+        "version": FORMAT_VERSION,
+        "arch": dict(first["arch"]),
+        "sinkhorn_iters": first.get("sinkhorn_iters"),
+        "actor": actor,
+        "averaged_from": [{"path": str(p), "sha256": d} for p, d in zip(paths, digests)],
+    }
+
+
+def steps_from_parent(paths: list[Path], parent: Path) -> dict:
+    """How far, and how alike, each model moved from ``parent``: the L2 norm of its weights minus
+    the parent's, and the cosine between every two such steps (near 0: unrelated directions, what
+    noise-dominated fine-tunes give; near 1: one shared direction). The parent's weight norm sets
+    the scale."""
+    reference = _actor_part(Path(parent))
+    base = reference["actor"]
+
+    def flat(state: dict) -> torch.Tensor:
+        return torch.cat([state[name].to(torch.float64).flatten() for name in sorted(base)])
+
+    steps = []
+    for path in paths:
+        payload = _actor_part(Path(path))
+        state = payload["actor"]
+        if payload["arch"] != reference["arch"] or set(state) != set(base) or any(state[k].shape != base[k].shape for k in base):
+            raise NcmError(f"model {path} is not of the architecture of --parent {parent}")
+        steps.append(flat(payload["actor"]) - flat(base))
+    cosine = [[float(torch.dot(a, b) / (a.norm() * b.norm())) if a.norm() > 0 and b.norm() > 0 else 0.0 for b in steps] for a in steps]
+    return {"parent_norm": float(flat(base).norm()), "step_norm": [float(step.norm()) for step in steps], "cosine": cosine}
+
+
+def average_models(paths: list[Path], out: Path, parent: Path | None = None) -> dict:
+    """Write the uniform average of ``paths`` to ``out`` (atomically); returns its payload.
+    ``parent`` is only guarded: ``out`` may overwrite neither it nor an input."""
+    out = Path(out)
+    if out.is_dir():
+        raise NcmError(f"--out {out} is a folder; name the model file to write")
+    if out.resolve() in {Path(p).resolve() for p in paths}:
+        raise NcmError(f"--out {out} is one of the models to average; write the average elsewhere")
+    if parent is not None and out.resolve() == Path(parent).resolve():
+        raise NcmError(f"--out {out} is the --parent; write the average elsewhere")
+    payload = average_payload(paths)
+    atomic_torch_save(payload, out)
+    return payload
