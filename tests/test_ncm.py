@@ -701,6 +701,8 @@ def test_models_that_cannot_be_averaged_are_one_line_errors(base_cfg, tmp_path):
     with pytest.raises(NcmError, match="is the --parent"):
         average_models([c, d], a, parent=a)
     assert a.read_bytes() == before
+    with pytest.raises(NcmError, match="cannot write"):  # a file where the folder of --out belongs
+        average_models([c, d], a / "x.pt")
 
 
 def test_network_speed_smoke(base_cfg):

@@ -39,7 +39,7 @@ def _actor_part(path: Path) -> dict:
     if not isinstance(payload.get("arch"), dict) or not isinstance(payload.get("actor"), dict):
         raise NcmError(f"model {path} has no actor weights")
     for name, value in payload["actor"].items():
-        if not value.is_floating_point():
+        if not isinstance(value, torch.Tensor) or not value.is_floating_point():
             raise NcmError(f"model {path} has a non-float weight {name}; it cannot be averaged")
     return payload
 
@@ -115,5 +115,8 @@ def average_models(paths: list[Path], out: Path, parent: Path | None = None) -> 
     if parent is not None and out.resolve() == Path(parent).resolve():
         raise NcmError(f"--out {out} is the --parent; write the average elsewhere")
     payload = average_payload(paths)
-    atomic_torch_save(payload, out)
+    try:
+        atomic_torch_save(payload, out)
+    except OSError as exc:  # a file where a folder belongs, no permission, a full disk
+        raise NcmError(f"cannot write {out}: {exc.strerror or exc}") from None
     return payload

@@ -198,15 +198,16 @@ class Trainer:
         start = int(self.counters["update"])
         self.write_run_config()
         record_command(self.run_dir, start + 1)
-        what = f"updates {start + 1}..{total}" if total > 0 else "the warm start alone (train.updates=0)"
+        warm_left = self._warmstart_left()
+        what = f"updates {start + 1}..{total}" if start < total or not warm_left else "the warm start alone (no PPO update)"
         console.print(
             f"[bold]ncm train[/]: {what}, {self.t.episodes_per_update} episodes/update on "
             f"{self.workers} worker(s), {len(self.specs)} training scene(s), {self.cfg.robots} robots, "
             f"sim={self.cfg.sim.name} -> {self.run_dir}"
         )
-        warm_left = self._warmstart_left()
         if start >= total and not warm_left:
-            console.print(f"nothing to do: {start} of {total} updates already done (raise train.updates)")
+            console.print(f"nothing to do: {start} of {total} updates already done (raise train.updates"
+                          f"{' or train.warmstart_iterations' if self.t.get('warmstart') is not None and not start else ''})")
             return self.run_dir
         cfg_container = OmegaConf.to_container(self.cfg, resolve=True)
         pool = RolloutPool(self.workers, self.cfg.get("executor"))  # absent from runs begun before it existed
@@ -222,8 +223,9 @@ class Trainer:
             with progress:
                 if warm_left:
                     self._warmstart(pool, cfg_container, progress)
-                updates_task = progress.add_task("updates", total=total, completed=start, info="")
-                episodes_task = progress.add_task("  episodes", total=int(self.t.episodes_per_update), info="")
+                if start < total:  # a warm start alone (train.updates=0) shows no PPO bars
+                    updates_task = progress.add_task("updates", total=total, completed=start, info="")
+                    episodes_task = progress.add_task("  episodes", total=int(self.t.episodes_per_update), info="")
                 for update in range(start + 1, total + 1):
                     row = self._one_update(update, pool, cfg_container, progress, episodes_task)
                     progress.update(updates_task, advance=1, info=_short(row))
@@ -259,7 +261,8 @@ class Trainer:
             raise KeyboardInterrupt from exc
         finally:
             pool.close(now=interrupted)
-        console.print(f"wrote {self.run_dir / METRICS_FILE}, {self.run_dir / CHECKPOINT_FILE}, {self.run_dir / 'model.pt'}")
+        record = METRICS_FILE if self.rows else WARMSTART_FILE  # a warm start alone writes no metrics.csv
+        console.print(f"wrote {self.run_dir / record}, {self.run_dir / CHECKPOINT_FILE}, {self.run_dir / 'model.pt'}")
         return self.run_dir
 
     def _warmstart_left(self) -> int:
