@@ -26,6 +26,30 @@ SHORT = ["sim=grid", "scenes=procedural:small:0,1", "episode.max_steps_base=80",
 ONE_SHORT_ONE_LONG = ["sim=grid", "planner=greedy", "scenes=procedural:small,mp3d-large:0"]
 
 
+def _sleep(seconds: float) -> float:
+    time.sleep(seconds)
+    return seconds
+
+
+def test_stopping_a_pool_waits_for_its_manager_thread():
+    """Python 3.11's exit hook writes to the manager thread's wake-up pipe while that thread may be
+    closing it (an EBADF traceback under a one-line error, seen in the SIGTERM tests); stop_pool
+    must wait for the thread, which shutdown() no longer references once called."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    from ncm_cli.experiments.runio import stop_pool
+
+    pool = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"))
+    pool.submit(_sleep, 60)  # a job that would outlive the test
+    manager = pool._executor_manager_thread
+    joined = []
+    original_join = manager.join
+    manager.join = lambda timeout=None: (joined.append(timeout), original_join(timeout))[1]
+    stop_pool(pool)
+    assert joined and not manager.is_alive()
+
+
 @pytest.fixture(scope="module")
 def ray_cluster():
     """A local Ray for this file's tests, started once (a start costs seconds): the address that

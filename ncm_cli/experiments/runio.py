@@ -109,15 +109,16 @@ def load_run_spec(run_dir: str | Path, command: str) -> dict:
 def stop_pool(pool: ProcessPoolExecutor) -> None:
     """Stop now: drop queued jobs and end the running ones (finished rows are already written).
     ``shutdown`` alone would wait for every running episode."""
-    processes = list(getattr(pool, "_processes", {}).values())
+    processes = list((getattr(pool, "_processes", None) or {}).values())
+    # The pool's manager thread closes its wake-up pipe as it ends; Python 3.11's exit hook writes
+    # to that pipe without its lock, and if the two overlap the exit prints a traceback (EBADF)
+    # under the run's one-line error. Waiting for the thread closes that window; it is taken
+    # before shutdown(), which drops the pool's reference to it.
+    manager = getattr(pool, "_executor_manager_thread", None)
     pool.shutdown(wait=False, cancel_futures=True)
     for process in processes:
         process.terminate()
     for process in processes:
         process.join(timeout=10)
-    # The pool's manager thread closes its wake-up pipe as it ends; Python 3.11's exit hook writes
-    # to that pipe without its lock, and if the two overlap the exit prints a traceback (EBADF)
-    # under the run's one-line error. Waiting for the thread here closes that window.
-    manager = getattr(pool, "_executor_manager_thread", None)
     if manager is not None:
         manager.join(timeout=10)
