@@ -44,6 +44,19 @@ def _actor_part(path: Path) -> dict:
     return payload
 
 
+def _mismatch(payload: dict, reference: dict) -> str | None:
+    """What keeps ``payload``'s actor from being averaged with (or compared to) ``reference``'s."""
+    if payload["arch"] != reference["arch"]:
+        keys = set(payload["arch"]) | set(reference["arch"])
+        return "planner." + ", planner.".join(sorted(k for k in keys if payload["arch"].get(k) != reference["arch"].get(k)))
+    if payload.get("sinkhorn_iters") != reference.get("sinkhorn_iters"):
+        return f"sinkhorn_iters ({payload.get('sinkhorn_iters')} against {reference.get('sinkhorn_iters')})"
+    state, base = payload["actor"], reference["actor"]
+    if set(state) != set(base) or any(state[k].shape != base[k].shape or state[k].dtype != base[k].dtype for k in base):
+        return "its weights (names, shapes or types)"
+    return None
+
+
 def average_payload(paths: list[Path]) -> dict:
     """A model file's payload whose actor weights are the mean of the given models' (model files
     or training checkpoints, their actor part), with the sources recorded under ``averaged_from``."""
@@ -58,18 +71,11 @@ def average_payload(paths: list[Path]) -> dict:
     total = {name: value.to(torch.float64) for name, value in first["actor"].items()}
     for path in paths[1:]:
         payload = _actor_part(path)
-        if payload["arch"] != first["arch"]:
-            differ = sorted(k for k in set(first["arch"]) | set(payload["arch"]) if first["arch"].get(k) != payload["arch"].get(k))
-            raise NcmError(
-                f"model {path} differs from {first_path} in planner.{', planner.'.join(differ)}: "
-                "only models of one architecture and graph inputs can be averaged"
-            )
-        if payload.get("sinkhorn_iters") != first.get("sinkhorn_iters"):
-            raise NcmError(f"model {path} has sinkhorn_iters {payload.get('sinkhorn_iters')}, {first_path} {first.get('sinkhorn_iters')}")
-        state = payload["actor"]
-        if set(state) != set(total) or any(state[k].shape != total[k].shape or state[k].dtype != first["actor"][k].dtype for k in total):
-            raise NcmError(f"model {path} does not have the weights of {first_path} (names, shapes or types differ)")
-        for name, value in state.items():
+        differs = _mismatch(payload, first)
+        if differs:
+            raise NcmError(f"model {path} differs from {first_path} in {differs}: "
+                           "only models of one architecture and graph inputs can be averaged")
+        for name, value in payload["actor"].items():
             total[name] += value.to(torch.float64)
     actor = {name: (total[name] / len(paths)).to(first["actor"][name].dtype) for name in total}
     return {
@@ -88,20 +94,23 @@ def steps_from_parent(paths: list[Path], parent: Path) -> dict:
     noise-dominated fine-tunes give; near 1: one shared direction). The parent's weight norm sets
     the scale."""
     reference = _actor_part(Path(parent))
-    base = reference["actor"]
+    names = sorted(reference["actor"])
 
     def flat(state: dict) -> torch.Tensor:
-        return torch.cat([state[name].to(torch.float64).flatten() for name in sorted(base)])
+        return torch.cat([state[name].to(torch.float64).flatten() for name in names])
 
+    base = flat(reference["actor"])
     steps = []
     for path in paths:
         payload = _actor_part(Path(path))
-        state = payload["actor"]
-        if payload["arch"] != reference["arch"] or set(state) != set(base) or any(state[k].shape != base[k].shape for k in base):
-            raise NcmError(f"model {path} is not of the architecture of --parent {parent}")
-        steps.append(flat(payload["actor"]) - flat(base))
-    cosine = [[float(torch.dot(a, b) / (a.norm() * b.norm())) if a.norm() > 0 and b.norm() > 0 else 0.0 for b in steps] for a in steps]
-    return {"parent_norm": float(flat(base).norm()), "step_norm": [float(step.norm()) for step in steps], "cosine": cosine}
+        differs = _mismatch(payload, reference)
+        if differs:
+            raise NcmError(f"model {path} is not of the architecture of --parent {parent} (it differs in {differs})")
+        steps.append(flat(payload["actor"]) - base)
+    norms = [float(step.norm()) for step in steps]
+    cosine = [[float(torch.dot(a, b)) / (na * nb) if na > 0 and nb > 0 else 0.0 for b, nb in zip(steps, norms)]
+              for a, na in zip(steps, norms)]
+    return {"parent_norm": float(base.norm()), "step_norm": norms, "cosine": cosine}
 
 
 def average_models(paths: list[Path], out: Path, parent: Path | None = None) -> dict:
