@@ -5,11 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+import yaml
 from omegaconf import OmegaConf
 
 from ncm_cli.config import compose
 from ncm_cli.errors import NcmError
 from ncm_cli.experiments import runio
+from ncm_cli.experiments.plots import replot
 from ncm_cli.ncm.planner import actor_from_cfg
 from ncm_cli.ncm.io import model_payload
 from ncm_cli.train.checkpoint import read_checkpoint
@@ -124,11 +126,30 @@ def test_warm_start_then_ppo_saves_resumes_and_records_the_teacher_beside_the_st
     assert read_checkpoint(run)["counters"]["update"] == 0
     assert read_checkpoint(run)["counters"]["warmstart_iteration"] == 1
     assert (run / "model.pt").is_file() and not (run / "metrics.csv").exists()
+    assert (run / "warmstart_curve.png").stat().st_size > 0
+    # `ncm plot` on a warm start alone draws its curve (no metrics.csv to draw a training curve from).
+    (run / "warmstart_curve.png").unlink()
+    assert [p.name for p in replot(run)] == ["warmstart_curve.png"]
     # On resume the warm start goes on to its new count, then PPO runs.
     train_cli(None, resume_dir=run, overrides=["train.updates=1", "train.warmstart_iterations=2"])
     assert [r["iteration"] for r in runio.read_csv(run / "warmstart.csv")] == ["1", "2"]
     assert read_checkpoint(run)["counters"]["update"] == 1
     assert read_checkpoint(run)["counters"]["warmstart_iteration"] == 2
+    # commands.yaml says what each invocation ran: the warm start alone, then iteration 2 and update 1.
+    history = yaml.safe_load((run / "commands.yaml").read_text())
+    assert [(h.get("first_warmstart_iteration"), h.get("first_update")) for h in history] == [(1, None), (2, 1)]
+    assert sorted(p.name for p in replot(run)) == ["training_curve.png", "warmstart_curve.png"]
+
+
+def test_plot_of_a_warm_start_without_iterations_is_one_line(tmp_path):
+    run = tmp_path / "run"
+    run.mkdir()
+    runio.write_csv(run / "warmstart.csv", [], ["iteration"])
+    with pytest.raises(NcmError, match="holds no warm-start iteration yet"):
+        replot(run)
+    (run / "warmstart.csv").unlink()
+    with pytest.raises(NcmError, match="holds no metrics.csv or warmstart.csv"):
+        replot(run)
 
 
 def test_resume_goes_on_with_the_next_warm_start_iteration(tmp_path):

@@ -181,4 +181,4 @@ def test_plot_redraws_a_training_run_and_an_eval_run_from_their_files(tmp_path):
     assert proc.returncode == 0, proc.stderr
     for name in (plots.COVERAGE_FIGURE, plots.STEPS_FIGURE):
         assert_png(run / name)
-    assert_one_line_error(ncm("plot", str(tmp_path)), "holds neither metrics.csv")
+    assert_one_line_error(ncm("plot", str(tmp_path)), "holds no metrics.csv or warmstart.csv")

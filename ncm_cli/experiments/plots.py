@@ -27,6 +27,7 @@ STEPS_FIGURE = "steps_per_bin.png"
 GENERALIZE_FIGURE = "steps_vs_robots.png"
 ABLATION_FIGURE = "ablation_steps.png"
 TRAINING_FIGURE = "training_curve.png"
+WARMSTART_FIGURE = "warmstart_curve.png"
 
 # Labels the config gives no colour (ncm-<variant>, custom planners) draw from these, picked by a
 # checksum of the label: the same label gets the same colour in every figure and every run.
@@ -408,10 +409,53 @@ def training_curve(run_dir: Path, rows: list[dict], cfg=None, console=None) -> l
         rows, run_dir / TRAINING_FIGURE, PlotSettings.from_cfg(cfg), title=f"Training curve of {run_dir.name}")], console)
 
 
+def warmstart_figure(rows: list[dict], path: Path, settings: PlotSettings, title: str = "Warm start") -> Path:
+    """``warmstart.csv`` rows: per DAgger iteration, the teacher's and the student's mean steps on
+    the same scenes (the curve to watch: imitation works when they meet), the student's agreement
+    with the teacher's goals and the label loss."""
+    from matplotlib.ticker import MaxNLocator
+
+    iterations = np.array([_number(r.get("iteration")) for r in rows])
+    teacher = np.array([_number(r.get("teacher_steps_mean")) for r in rows])
+    student = np.array([_number(r.get("student_steps_mean")) for r in rows])
+    agreement = np.array([_number(r.get("agreement")) for r in rows]) * 100.0
+    loss = np.array([_number(r.get("label_loss")) for r in rows])
+    fig = _figure(3.3 * 3, 2.9)
+    axes = fig.subplots(1, 3, squeeze=False).ravel()
+    marker = "o" if len(rows) < 30 else None
+    axes[0].plot(iterations, teacher, color="#2ca02c", marker=marker, markersize=3, label="teacher drives")
+    axes[0].plot(iterations, student, color="#1f77b4", marker=marker, markersize=3, label="student drives")
+    axes[0].legend(fontsize=7)
+    panels = [("Episode length, same scenes", "steps (mean per iteration)"),
+              ("Agreement with the teacher", "student's goal = teacher's (%)"),
+              ("Label loss", "-log p(teacher's goal)")]
+    axes[1].plot(iterations, agreement, color="#1f77b4", marker=marker, markersize=3)
+    axes[1].set_ylim(0.0, 100.0)
+    axes[2].plot(iterations, loss, color="#1f77b4", marker=marker, markersize=3)
+    for ax, (name, unit) in zip(axes, panels):
+        ax.set_title(name, fontsize=10)
+        ax.set_ylabel(unit, fontsize=8)
+        ax.set_xlabel("DAgger iteration", fontsize=8)
+        ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+        ax.grid(True, alpha=0.3)
+        ax.tick_params(labelsize=8)
+    fig.suptitle(f"{title}: {len(rows)} iteration(s)", fontsize=11)
+    return _save(fig, path, settings)
+
+
+def warmstart_curve(run_dir: Path, rows: list[dict], cfg=None, console=None) -> list[Path]:
+    """``<run dir>/warmstart_curve.png`` from the warm-start rows so far (the trainer calls it
+    after each iteration)."""
+    run_dir = Path(run_dir)
+    return draw_safely("warm-start curve", lambda: [warmstart_figure(
+        rows, run_dir / WARMSTART_FIGURE, PlotSettings.from_cfg(cfg), title=f"Warm start of {run_dir.name}")], console)
+
+
 def replot(run_dir: Path, cfg=None, console=None) -> list[Path]:
     """Draw a run's figures again from its files: ``metrics.csv`` (a training run) gives
-    ``training_curve.png``, ``episodes.csv`` (an eval run) the coverage and per-bin figures. For
-    runs from before a figure existed, or after changing ``plots.*`` settings."""
+    ``training_curve.png``, ``warmstart.csv`` (its warm start) ``warmstart_curve.png``,
+    ``episodes.csv`` (an eval run) the coverage and per-bin figures. For runs from before a
+    figure existed, or after changing ``plots.*`` settings."""
     from ncm_cli.errors import NcmError
     from ncm_cli.experiments import runio
 
@@ -422,6 +466,12 @@ def replot(run_dir: Path, cfg=None, console=None) -> list[Path]:
         if not rows:
             raise NcmError(f"{run_dir / 'metrics.csv'} holds no updates yet: nothing to draw")
         drawn += training_curve(run_dir, rows, cfg, console)
+    if (run_dir / "warmstart.csv").is_file():
+        rows = runio.read_csv(run_dir / "warmstart.csv")
+        if not rows and not (run_dir / "metrics.csv").is_file():
+            raise NcmError(f"{run_dir / 'warmstart.csv'} holds no warm-start iteration yet: nothing to draw")
+        if rows:
+            drawn += warmstart_curve(run_dir, rows, cfg, console)
     if (run_dir / "episodes.csv").is_file():
         from ncm_cli.experiments.evaluate import write_figures
 
@@ -429,6 +479,6 @@ def replot(run_dir: Path, cfg=None, console=None) -> list[Path]:
         if not rows:
             raise NcmError(f"{run_dir / 'episodes.csv'} holds no episodes yet: nothing to draw")
         drawn += [path for _, path in write_figures(run_dir, rows, cfg, console)]
-    if not (run_dir / "metrics.csv").is_file() and not (run_dir / "episodes.csv").is_file():
-        raise NcmError(f"{run_dir} holds neither metrics.csv (ncm train) nor episodes.csv (ncm eval)")
+    if not any((run_dir / name).is_file() for name in ("metrics.csv", "warmstart.csv", "episodes.csv")):
+        raise NcmError(f"{run_dir} holds no metrics.csv or warmstart.csv (ncm train) and no episodes.csv (ncm eval)")
     return drawn

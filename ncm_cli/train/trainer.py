@@ -3,7 +3,8 @@
 Run directory (``out=`` or runs/train/<time>/): ``config.yaml`` (the composed config),
 ``metrics.csv`` (one row per update), ``checkpoint.pt`` (everything to resume), ``model.pt``
 (the actor, for ``planner.checkpoint=``) and ``training_curve.png`` (metrics.csv up to the last
-checkpoint). ``resume=<run dir>`` reloads the checkpoint and the
+checkpoint); with ``train.warmstart``, ``warmstart.csv`` and ``warmstart_curve.png`` per DAgger
+iteration; ``commands.yaml``, every invocation. ``resume=<run dir>`` reloads the checkpoint and the
 config stored in it (plus any ``key=value`` overrides given again, e.g. ``train.updates=2000``),
 drops metric rows newer than the checkpoint, and continues the update counter.
 """
@@ -197,13 +198,19 @@ class Trainer:
         total = int(self.t.updates)
         start = int(self.counters["update"])
         self.write_run_config()
-        record_command(self.run_dir, start + 1)
         warm_left = self._warmstart_left()
-        what = f"updates {start + 1}..{total}" if start < total or not warm_left else "the warm start alone (no PPO update)"
+        warm_first = int(self.counters.get("warmstart_iteration", 0)) + 1 if warm_left else None
+        record_command(self.run_dir, start + 1 if start < total else None, warm_first)
+        stages = []
+        if warm_left:
+            stages.append(f"warm start iterations {warm_first}..{int(self.t.warmstart_iterations)} "
+                          f"({self.t.warmstart_episodes} episodes each)")
+        if start < total:
+            stages.append(f"updates {start + 1}..{total} ({self.t.episodes_per_update} episodes each)")
+        what = ", then ".join(stages) if stages else f"updates {start + 1}..{total}"
         console.print(
-            f"[bold]ncm train[/]: {what}, {self.t.episodes_per_update} episodes/update on "
-            f"{self.workers} worker(s), {len(self.specs)} training scene(s), {self.cfg.robots} robots, "
-            f"sim={self.cfg.sim.name} -> {self.run_dir}"
+            f"[bold]ncm train[/]: {what}, on {self.workers} worker(s), {len(self.specs)} training "
+            f"scene(s), {self.cfg.robots} robots, sim={self.cfg.sim.name} -> {self.run_dir}"
         )
         if start >= total and not warm_left:
             console.print(f"nothing to do: {start} of {total} updates already done (raise train.updates"
@@ -325,6 +332,7 @@ class Trainer:
             }
             rows.append(row)
             runio.write_csv(self.run_dir / WARMSTART_FILE, rows, WARMSTART_COLUMNS)
+            plots.warmstart_curve(self.run_dir, rows, self.cfg, progress.console)
             save_checkpoint(self.run_dir, self.actor, self.critic, self.optimizer, self.rng, self.counters, self.cfg)
             progress.update(task, advance=1, info=f"student/teacher steps {row['student_vs_teacher']}")
             progress.console.print(
@@ -411,10 +419,12 @@ def _line(row: dict) -> str:
 COMMANDS_FILE = "commands.yaml"
 
 
-def record_command(run_dir: Path, first_update: int) -> None:
+def record_command(run_dir: Path, first_update: int | None, first_warmstart_iteration: int | None = None) -> None:
     """Append this invocation to ``commands.yaml``: a run resumed with changed overrides (e.g. a
     new ``train.scenes``) keeps the exact sequence of commands that produced its model. The file
-    is only ever appended to, so notes written into it by hand stay."""
+    is only ever appended to, so notes written into it by hand stay. ``first_update`` is None
+    when the invocation runs no PPO update (a warm start alone, or nothing left to do);
+    ``first_warmstart_iteration`` is recorded when it runs warm-start iterations."""
     import shlex
 
     import yaml
@@ -422,7 +432,8 @@ def record_command(run_dir: Path, first_update: int) -> None:
     argv = runio.COMMAND_LINE
     entry = {
         "command": shlex.join(argv) if argv else "(called from Python, not the ncm command line)",
-        "first_update": int(first_update),
+        **({"first_warmstart_iteration": int(first_warmstart_iteration)} if first_warmstart_iteration else {}),
+        **({"first_update": int(first_update)} if first_update is not None else {}),
         "started_utc": utc_stamp(),
         # Another machine or package release can round differently (experiments/host.py).
         "host": host_label(),
