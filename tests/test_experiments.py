@@ -100,6 +100,15 @@ def test_the_ablation_table_gives_each_change_a_paired_bootstrap_error():
     assert table["no-history"]["steps_change_pct_vs_full"] == pytest.approx(80 / 1800 * 100)
     assert table["no-history"]["steps_change_se_pct"] > 1.0
     assert ablation_table(rows[:1] + rows[4:5], variants[:2], {})[1]["steps_change_se_pct"] is None  # one episode
+    # Episodes are resampled within their size bin: a sweep fixes each bin's count, so the spread
+    # between bins (here +0 % in one, +20 % in the other, every episode alike within its bin) is no error.
+    two_bins = []
+    for i, (size_bin, full_steps, factor) in enumerate([("small", 100.0, 1.0)] * 2 + [("large", 1000.0, 1.2)] * 2):
+        for planner, steps in (("ncm", full_steps), ("ncm-geodesic", factor * full_steps)):
+            two_bins.append({**row(planner, f"b{i}", steps), "size_bin": size_bin})
+    both = {t["variant"]: t for t in ablation_table(two_bins, variants[:2], {})}
+    assert both["geodesic"]["steps_change_pct_vs_full"] == pytest.approx(400 / 2200 * 100)
+    assert both["geodesic"]["steps_change_se_pct"] == pytest.approx(0.0, abs=1e-9)
 
 
 def test_an_ablate_run_from_before_the_sets_resumes_as_ablate_bundled(tmp_path):

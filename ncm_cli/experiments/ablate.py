@@ -26,7 +26,7 @@ from omegaconf import DictConfig, OmegaConf
 from ncm_cli.config import override_key
 from ncm_cli.errors import NcmError
 from ncm_cli.experiments import plots, runio
-from ncm_cli.experiments.compare import bootstrap_se, episode_key
+from ncm_cli.experiments.compare import episode_key, pooled_ratio_se
 from ncm_cli.experiments.evaluate import group_means, run_eval
 
 SELECTOR_KEYS = ("affinity", "history", "obstacle_resistance")
@@ -185,9 +185,14 @@ def ablation_table(rows: list[dict], variants: list[Variant], paper_steps: dict)
 
 def change_se(pairs: list[tuple[dict, dict]]) -> float | None:
     """Bootstrap standard error (percentage points) of the change in mean steps over (variant,
-    full) episode pairs, ``ncm compare``'s paired resampling: 10 episodes of 300-1,500 steps leave
-    several points of noise, which a table of changes should say."""
-    return 100.0 * bootstrap_se([pairs]) if len(pairs) >= 2 else None
+    full) episode pairs, ``ncm compare``'s paired resampling within each size bin: 10 episodes of
+    300-1,500 steps leave several points of noise, which a table of changes should say."""
+    if len(pairs) < 2:
+        return None
+    bins: dict[str, list] = {}
+    for pair in pairs:
+        bins.setdefault(str(pair[1].get("size_bin", "")), []).append(pair)
+    return 100.0 * pooled_ratio_se(list(bins.values()))
 
 
 def _pct(value: float | None) -> str:

@@ -175,6 +175,17 @@ def bootstrap_se(bins: list[list[tuple[dict, dict]]]) -> float:
     return float(np.mean([m[:, 0] / m[:, 1] for m in _resampled_means(steps)], axis=0).std(ddof=1))
 
 
+def pooled_ratio_se(bins: list[list[tuple[dict, dict]]]) -> float:
+    """Bootstrap standard error of (mean steps of the first run of each pair) / (mean steps of the
+    second) over all the pairs pooled, each bin's episodes resampled within the bin: a sweep
+    fixes how many episodes each bin has, so a resample that moved episodes between bins would
+    add the spread between bins to the error."""
+    steps = [np.array([[float(a["steps"]), float(b["steps"])] for a, b in p]) for p in bins if p]
+    counts = np.array([len(s) for s in steps], dtype=float)
+    totals = sum(n * m for n, m in zip(counts, _resampled_means(steps)))  # (samples, 2): pooled sums
+    return float((totals[:, 0] / totals[:, 1]).std(ddof=1))
+
+
 def _resampled_means(bins: list[np.ndarray]) -> list[np.ndarray]:
     """Per bin (an episodes x runs array of steps), the runs' mean steps over each of
     ``BOOTSTRAP_SAMPLES`` resamples of the bin's episodes: (samples, runs). An episode is drawn
