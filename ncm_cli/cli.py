@@ -383,10 +383,10 @@ def table_command(
 
 @app.command("plot")
 def plot_command(
-    run: Path = typer.Argument(..., help="A run directory of ncm train (metrics.csv) or ncm eval (episodes.csv)."),
+    run: Path = typer.Argument(..., help="A run directory of ncm train (metrics.csv, warmstart.csv) or ncm eval (episodes.csv)."),
     overrides: Optional[List[str]] = OVERRIDES,
 ) -> None:
-    """Draw a run's figures again from its files (training curve, coverage and per-bin figures)."""
+    """Draw a run's figures again from its files (training and warm-start curves, coverage and per-bin figures)."""
     from rich.console import Console
 
     from ncm_cli.experiments.plots import replot

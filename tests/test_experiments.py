@@ -109,6 +109,9 @@ def test_the_ablation_table_gives_each_change_a_paired_bootstrap_error():
     both = {t["variant"]: t for t in ablation_table(two_bins, variants[:2], {})}
     assert both["geodesic"]["steps_change_pct_vs_full"] == pytest.approx(400 / 2200 * 100)
     assert both["geodesic"]["steps_change_se_pct"] == pytest.approx(0.0, abs=1e-9)
+    # Bins of one episode each are resampled together, so their spread is not lost either.
+    singles = [two_bins[0], two_bins[1], two_bins[4], two_bins[5]]  # one small and one large scene
+    assert ablation_table(singles, variants[:2], {})[1]["steps_change_se_pct"] > 1.0
 
 
 def test_an_ablate_run_from_before_the_sets_resumes_as_ablate_bundled(tmp_path):

@@ -138,6 +138,7 @@ def test_warm_start_then_ppo_saves_resumes_and_records_the_teacher_beside_the_st
     # commands.yaml says what each invocation ran: the warm start alone, then iteration 2 and update 1.
     history = yaml.safe_load((run / "commands.yaml").read_text())
     assert [(h.get("first_warmstart_iteration"), h.get("first_update")) for h in history] == [(1, None), (2, 1)]
+    assert "first_update" not in history[0]  # left out, not written as null
     assert sorted(p.name for p in replot(run)) == ["training_curve.png", "warmstart_curve.png"]
 
 
@@ -147,7 +148,16 @@ def test_plot_of_a_warm_start_without_iterations_is_one_line(tmp_path):
     runio.write_csv(run / "warmstart.csv", [], ["iteration"])
     with pytest.raises(NcmError, match="holds no warm-start iteration yet"):
         replot(run)
-    (run / "warmstart.csv").unlink()
+    # Beside a metrics.csv that has no row yet, the warm start's rows still draw.
+    runio.write_csv(run / "metrics.csv", [], ["update"])
+    with pytest.raises(NcmError, match="holds no updates yet"):
+        replot(run)
+    runio.write_csv(run / "warmstart.csv", [{"iteration": 1, "teacher_steps_mean": 90, "student_steps_mean": 99,
+                                             "agreement": 0.5, "label_loss": 1.7}], ["iteration", "teacher_steps_mean",
+                                             "student_steps_mean", "agreement", "label_loss"])
+    assert [p.name for p in replot(run)] == ["warmstart_curve.png"]
+    for name in ("warmstart.csv", "metrics.csv"):
+        (run / name).unlink()
     with pytest.raises(NcmError, match="holds no metrics.csv or warmstart.csv"):
         replot(run)
 

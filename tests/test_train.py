@@ -369,6 +369,7 @@ def test_tiny_training_run_then_resume(tmp_path, monkeypatch):
 
     history = yaml.safe_load((run / "commands.yaml").read_text())
     assert [h["first_update"] for h in history] == [1, 2]  # every invocation, in order
+    assert not any("first_warmstart_iteration" in h for h in history)  # no warm start in this run
     assert all(h["host"] and "torch" in h["packages"] for h in history)
 
 

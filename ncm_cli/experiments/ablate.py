@@ -192,7 +192,11 @@ def change_se(pairs: list[tuple[dict, dict]]) -> float | None:
     bins: dict[str, list] = {}
     for pair in pairs:
         bins.setdefault(str(pair[1].get("size_bin", "")), []).append(pair)
-    return 100.0 * pooled_ratio_se(list(bins.values()))
+    # A bin of one episode always resamples to itself and would add no error: such bins are
+    # resampled together instead.
+    single = [p for members in bins.values() if len(members) == 1 for p in members]
+    strata = [members for members in bins.values() if len(members) > 1] + ([single] if single else [])
+    return 100.0 * pooled_ratio_se(strata)
 
 
 def _pct(value: float | None) -> str:

@@ -181,6 +181,8 @@ def pooled_ratio_se(bins: list[list[tuple[dict, dict]]]) -> float:
     fixes how many episodes each bin has, so a resample that moved episodes between bins would
     add the spread between bins to the error."""
     steps = [np.array([[float(a["steps"]), float(b["steps"])] for a, b in p]) for p in bins if p]
+    if not steps:
+        raise ValueError("pooled_ratio_se needs at least one pair")
     counts = np.array([len(s) for s in steps], dtype=float)
     totals = sum(n * m for n, m in zip(counts, _resampled_means(steps)))  # (samples, 2): pooled sums
     return float((totals[:, 0] / totals[:, 1]).std(ddof=1))

@@ -409,10 +409,12 @@ def training_curve(run_dir: Path, rows: list[dict], cfg=None, console=None) -> l
         rows, run_dir / TRAINING_FIGURE, PlotSettings.from_cfg(cfg), title=f"Training curve of {run_dir.name}")], console)
 
 
-def warmstart_figure(rows: list[dict], path: Path, settings: PlotSettings, title: str = "Warm start") -> Path:
+def warmstart_figure(rows: list[dict], path: Path, settings: PlotSettings, title: str = "Warm start",
+                     teacher_label: str = "teacher") -> Path:
     """``warmstart.csv`` rows: per DAgger iteration, the teacher's and the student's mean steps on
     the same scenes (the curve to watch: imitation works when they meet), the student's agreement
-    with the teacher's goals and the label loss."""
+    with the teacher's goals and the label loss. The two drivers take their planners' colours
+    (``teacher_label``, e.g. ``coscan``, and ``ncm``), as in the eval figures."""
     from matplotlib.ticker import MaxNLocator
 
     iterations = np.array([_number(r.get("iteration")) for r in rows])
@@ -422,16 +424,18 @@ def warmstart_figure(rows: list[dict], path: Path, settings: PlotSettings, title
     loss = np.array([_number(r.get("label_loss")) for r in rows])
     fig = _figure(3.3 * 3, 2.9)
     axes = fig.subplots(1, 3, squeeze=False).ravel()
-    marker = "o" if len(rows) < 30 else None
-    axes[0].plot(iterations, teacher, color="#2ca02c", marker=marker, markersize=3, label="teacher drives")
-    axes[0].plot(iterations, student, color="#1f77b4", marker=marker, markersize=3, label="student drives")
+    marker = "o" if len(rows) < 30 else None  # warm starts run a handful of iterations: mark each
+    student_colour = settings.colour("ncm")
+    axes[0].plot(iterations, teacher, color=settings.colour(teacher_label), marker=marker, markersize=3,
+                 label=f"{teacher_label} (teacher) drives")
+    axes[0].plot(iterations, student, color=student_colour, marker=marker, markersize=3, label="student drives")
     axes[0].legend(fontsize=7)
     panels = [("Episode length, same scenes", "steps (mean per iteration)"),
               ("Agreement with the teacher", "student's goal = teacher's (%)"),
               ("Label loss", "-log p(teacher's goal)")]
-    axes[1].plot(iterations, agreement, color="#1f77b4", marker=marker, markersize=3)
+    axes[1].plot(iterations, agreement, color=student_colour, marker=marker, markersize=3)
     axes[1].set_ylim(0.0, 100.0)
-    axes[2].plot(iterations, loss, color="#1f77b4", marker=marker, markersize=3)
+    axes[2].plot(iterations, loss, color=student_colour, marker=marker, markersize=3)
     for ax, (name, unit) in zip(axes, panels):
         ax.set_title(name, fontsize=10)
         ax.set_ylabel(unit, fontsize=8)
@@ -443,12 +447,28 @@ def warmstart_figure(rows: list[dict], path: Path, settings: PlotSettings, title
     return _save(fig, path, settings)
 
 
-def warmstart_curve(run_dir: Path, rows: list[dict], cfg=None, console=None) -> list[Path]:
+def warmstart_curve(run_dir: Path, rows: list[dict], cfg=None, console=None, teacher: str | None = None) -> list[Path]:
     """``<run dir>/warmstart_curve.png`` from the warm-start rows so far (the trainer calls it
-    after each iteration)."""
+    after each iteration's checkpoint). ``teacher``: the teacher planner's name; None reads it
+    from the run's ``config.yaml``."""
     run_dir = Path(run_dir)
+    if teacher is None:
+        teacher = _run_teacher(run_dir)
     return draw_safely("warm-start curve", lambda: [warmstart_figure(
-        rows, run_dir / WARMSTART_FIGURE, PlotSettings.from_cfg(cfg), title=f"Warm start of {run_dir.name}")], console)
+        rows, run_dir / WARMSTART_FIGURE, PlotSettings.from_cfg(cfg), title=f"Warm start of {run_dir.name}",
+        teacher_label=teacher)], console)
+
+
+def _run_teacher(run_dir: Path) -> str:
+    """``train.warmstart`` of the run's stored config ("teacher" when it cannot be read: a bare
+    ``warmstart.csv`` still draws)."""
+    import yaml
+
+    try:
+        stored = yaml.safe_load((run_dir / "config.yaml").read_text(encoding="utf-8")) or {}
+        return str(stored["train"]["warmstart"] or "teacher")
+    except (OSError, KeyError, TypeError, yaml.YAMLError):
+        return "teacher"
 
 
 def replot(run_dir: Path, cfg=None, console=None) -> list[Path]:
@@ -460,25 +480,20 @@ def replot(run_dir: Path, cfg=None, console=None) -> list[Path]:
     from ncm_cli.experiments import runio
 
     run_dir = Path(run_dir)
+    sources = {"metrics.csv": "updates", "warmstart.csv": "warm-start iteration", "episodes.csv": "episodes"}
+    present = {name: runio.read_csv(run_dir / name) for name in sources if (run_dir / name).is_file()}
+    if not present:
+        raise NcmError(f"{run_dir} holds no metrics.csv or warmstart.csv (ncm train) and no episodes.csv (ncm eval)")
+    if not any(present.values()):  # a run stopped before its first row: say which file is empty
+        name = next(iter(present))
+        raise NcmError(f"{run_dir / name} holds no {sources[name]} yet: nothing to draw")
     drawn: list[Path] = []
-    if (run_dir / "metrics.csv").is_file():
-        rows = runio.read_csv(run_dir / "metrics.csv")
-        if not rows:
-            raise NcmError(f"{run_dir / 'metrics.csv'} holds no updates yet: nothing to draw")
-        drawn += training_curve(run_dir, rows, cfg, console)
-    if (run_dir / "warmstart.csv").is_file():
-        rows = runio.read_csv(run_dir / "warmstart.csv")
-        if not rows and not (run_dir / "metrics.csv").is_file():
-            raise NcmError(f"{run_dir / 'warmstart.csv'} holds no warm-start iteration yet: nothing to draw")
-        if rows:
-            drawn += warmstart_curve(run_dir, rows, cfg, console)
-    if (run_dir / "episodes.csv").is_file():
+    if present.get("metrics.csv"):
+        drawn += training_curve(run_dir, present["metrics.csv"], cfg, console)
+    if present.get("warmstart.csv"):
+        drawn += warmstart_curve(run_dir, present["warmstart.csv"], cfg, console)
+    if present.get("episodes.csv"):
         from ncm_cli.experiments.evaluate import write_figures
 
-        rows = runio.read_csv(run_dir / "episodes.csv")
-        if not rows:
-            raise NcmError(f"{run_dir / 'episodes.csv'} holds no episodes yet: nothing to draw")
-        drawn += [path for _, path in write_figures(run_dir, rows, cfg, console)]
-    if not any((run_dir / name).is_file() for name in ("metrics.csv", "warmstart.csv", "episodes.csv")):
-        raise NcmError(f"{run_dir} holds no metrics.csv or warmstart.csv (ncm train) and no episodes.csv (ncm eval)")
+        drawn += [path for _, path in write_figures(run_dir, present["episodes.csv"], cfg, console)]
     return drawn

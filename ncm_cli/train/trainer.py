@@ -207,7 +207,7 @@ class Trainer:
                           f"({self.t.warmstart_episodes} episodes each)")
         if start < total:
             stages.append(f"updates {start + 1}..{total} ({self.t.episodes_per_update} episodes each)")
-        what = ", then ".join(stages) if stages else f"updates {start + 1}..{total}"
+        what = ", then ".join(stages) if stages else f"no update left ({start} of {total} done)"
         console.print(
             f"[bold]ncm train[/]: {what}, on {self.workers} worker(s), {len(self.specs)} training "
             f"scene(s), {self.cfg.robots} robots, sim={self.cfg.sim.name} -> {self.run_dir}"
@@ -332,8 +332,8 @@ class Trainer:
             }
             rows.append(row)
             runio.write_csv(self.run_dir / WARMSTART_FILE, rows, WARMSTART_COLUMNS)
-            plots.warmstart_curve(self.run_dir, rows, self.cfg, progress.console)
             save_checkpoint(self.run_dir, self.actor, self.critic, self.optimizer, self.rng, self.counters, self.cfg)
+            plots.warmstart_curve(self.run_dir, rows, self.cfg, progress.console, teacher=str(t.warmstart))
             progress.update(task, advance=1, info=f"student/teacher steps {row['student_vs_teacher']}")
             progress.console.print(
                 f"warm start {iteration}/{total}: teacher {t_steps:.0f} steps, student {s_steps:.0f} "
@@ -432,7 +432,7 @@ def record_command(run_dir: Path, first_update: int | None, first_warmstart_iter
     argv = runio.COMMAND_LINE
     entry = {
         "command": shlex.join(argv) if argv else "(called from Python, not the ncm command line)",
-        **({"first_warmstart_iteration": int(first_warmstart_iteration)} if first_warmstart_iteration else {}),
+        **({"first_warmstart_iteration": int(first_warmstart_iteration)} if first_warmstart_iteration is not None else {}),
         **({"first_update": int(first_update)} if first_update is not None else {}),
         "started_utc": utc_stamp(),
         # Another machine or package release can round differently (experiments/host.py).
