@@ -1,0 +1,9 @@
+command: eval
+overrides:
+- out=runs/eval/teacher-screen-default
+- planner=coscan
+- sim=grid
+- scenes=procedural:small,middle,large,mp3d-small,mp3d-middle,mp3d-large:1000-1004
+- log.mcap=false
+planners:
+- coscan

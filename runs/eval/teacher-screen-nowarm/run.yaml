@@ -1,0 +1,11 @@
+command: eval
+overrides:
+- out=runs/eval/teacher-screen-nowarm
+- planner=coscan
+- planner.warm_start=false
+- planner.label=coscan-nowarm
+- sim=grid
+- scenes=procedural:small,middle,large,mp3d-small,mp3d-middle,mp3d-large:1000-1004
+- log.mcap=false
+planners:
+- coscan-nowarm
