@@ -135,6 +135,7 @@ def test_warm_start_then_ppo_saves_resumes_and_records_the_teacher_beside_the_st
     assert [r["iteration"] for r in runio.read_csv(run / "warmstart.csv")] == ["1", "2"]
     assert read_checkpoint(run)["counters"]["update"] == 1
     assert read_checkpoint(run)["counters"]["warmstart_iteration"] == 2
+    assert not (run / "warmstart_state.pt").exists()  # PPO has begun: the warm start's buffer is dropped
     # commands.yaml says what each invocation ran: the warm start alone, then iteration 2 and update 1.
     history = yaml.safe_load((run / "commands.yaml").read_text())
     assert [(h.get("first_warmstart_iteration"), h.get("first_update")) for h in history] == [(1, None), (2, 1)]
@@ -160,6 +161,45 @@ def test_plot_of_a_warm_start_without_iterations_is_one_line(tmp_path):
         (run / name).unlink()
     with pytest.raises(NcmError, match="holds no metrics.csv or warmstart.csv"):
         replot(run)
+
+
+def test_a_resumed_warm_start_fits_what_the_uninterrupted_one_fits(tmp_path):
+    """The buffer and the imitation optimizer are saved with each iteration, so a run stopped
+    after iteration 1 and resumed ends with the weights of the run that never stopped."""
+    settings = ["train.warmstart_episodes=2", "train.updates=0", "train.device=cpu", "train.learner_threads=1"]
+    whole, halves = tmp_path / "whole", tmp_path / "halves"
+    train_cli(compose(train_overrides(SHORT + ["train.warmstart=coscan", "train.warmstart_iterations=2", *settings,
+                                               f"out={whole}"])))
+    train_cli(compose(train_overrides(SHORT + ["train.warmstart=coscan", "train.warmstart_iterations=1", *settings,
+                                               f"out={halves}"])))
+    state = torch.load(halves / "warmstart_state.pt", weights_only=True)
+    assert state["iteration"] == 1 and int(state["buffer"]["sizes"].sum()) > 0
+    train_cli(None, resume_dir=halves, overrides=["train.warmstart_iterations=2"])
+    a = torch.load(whole / "model.pt", weights_only=True)["actor"]
+    b = torch.load(halves / "model.pt", weights_only=True)["actor"]
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    assert runio.read_csv(whole / "warmstart.csv") [1]["label_loss"] == runio.read_csv(halves / "warmstart.csv")[1]["label_loss"]
+
+
+def test_the_buffer_round_trips_through_its_payload():
+    cfg = cfg_of()
+    _, episodes = episode_pair(cfg)
+    critic = Critic.from_cfg(cfg.train)
+    buffer = Buffer.empty()
+    buffer.add(episodes, critic, 0.99, keep=5)
+    back = Buffer.from_payload(buffer.payload())
+    assert back.sizes == buffer.sizes and len(back) == len(buffer)
+    for g, h in zip(buffer.graphs, back.graphs):
+        for name in ("xy_r", "xy_f", "xy_w", "xy_g", "d_rf", "reach_rf", "d_rw", "d_fg"):
+            assert np.array_equal(getattr(g, name), getattr(h, name)) and getattr(g, name).dtype == getattr(h, name).dtype
+    assert all(np.array_equal(x, y) for x, y in zip(buffer.labels, back.labels))
+    for x, y in zip(buffer.tensors(), back.tensors()):
+        assert torch.equal(x, y)
+    assert len(Buffer.from_payload(Buffer.empty().payload())) == 0
+    broken = buffer.payload()
+    broken["labels"]["shapes"] = broken["labels"]["shapes"][:-1]
+    with pytest.raises(ValueError):
+        Buffer.from_payload(broken)
 
 
 def test_resume_goes_on_with_the_next_warm_start_iteration(tmp_path):

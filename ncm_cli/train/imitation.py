@@ -21,7 +21,8 @@ learning", AISTATS 2011, in its simplest form):
    the teacher's. The student's steps against the teacher's is the curve to watch.
 
 A checkpoint is saved after every iteration, with the iteration count, so ``resume=`` goes on
-with the next one; the decision buffer is not saved, and refills from there.
+with the next one; ``warmstart_state.pt`` beside it holds the decision buffer and the imitation
+optimizer, so that the resumed run fits what the uninterrupted one would have.
 
 Teachers: any planner of ``conf/planner`` with its config group (``coscan``, ``greedy``,
 ``voronoi``, ``mtsp``, or ``custom`` with ``train.warmstart_planner.target``), and the privileged
@@ -34,7 +35,7 @@ that the robot cannot reach in the student's graph, is left unlabelled.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 import torch
@@ -221,6 +222,93 @@ class Buffer:
     def tensors(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         return (torch.from_numpy(np.concatenate(self.maps)), torch.from_numpy(np.concatenate(self.scalars)),
                 torch.from_numpy(np.concatenate(self.returns)).float())
+
+    def payload(self) -> dict:
+        """Tensors only (``torch.load(weights_only=True)`` reads them back): each graph field and
+        the labels as one flat tensor with a row of shape per decision."""
+        out: dict = {"sizes": torch.tensor(self.sizes, dtype=torch.int64)}
+        for name in GRAPH_FIELDS:
+            arrays = [getattr(g, name) for g in self.graphs]
+            out[name] = _flat(arrays)
+        out["labels"] = _flat(self.labels)
+        if self.graphs:
+            maps, scalars, returns = (np.concatenate(a) for a in (self.maps, self.scalars, self.returns))
+        else:
+            maps, scalars, returns = np.zeros((0,), np.uint8), np.zeros((0,), np.float32), np.zeros((0,))
+        out.update(maps=torch.from_numpy(maps), scalars=torch.from_numpy(scalars), returns=torch.from_numpy(returns))
+        return out
+
+    @staticmethod
+    def from_payload(data: dict) -> "Buffer":
+        n = int(data["sizes"].sum())
+        columns = {name: _unflat(data[name]) for name in GRAPH_FIELDS}
+        if any(len(column) != n for column in columns.values()) or len(_unflat(data["labels"])) != n:
+            raise ValueError("the buffer's parts disagree on its number of decisions")
+        graphs = [GraphInput(**{name: columns[name][i] for name in GRAPH_FIELDS}) for i in range(n)]
+        buffer = Buffer(graphs, _unflat(data["labels"]), [], [], [], [int(v) for v in data["sizes"]])
+        if n:
+            buffer.maps, buffer.scalars, buffer.returns = ([data[k].numpy()] for k in ("maps", "scalars", "returns"))
+            if any(len(part[0]) != n for part in (buffer.maps, buffer.scalars, buffer.returns)):
+                raise ValueError("the buffer's parts disagree on its number of decisions")
+        return buffer
+
+
+GRAPH_FIELDS = tuple(f.name for f in fields(GraphInput))
+
+
+def _flat(arrays: list[np.ndarray]) -> dict:
+    """Arrays of one dtype and rank as {"data": all their values in one row, "shapes": (n, rank)}."""
+    if not arrays:
+        return {"data": torch.zeros(0), "shapes": torch.zeros((0, 0), dtype=torch.int64)}
+    return {"data": torch.from_numpy(np.concatenate([np.ascontiguousarray(a).ravel() for a in arrays])),
+            "shapes": torch.tensor([a.shape for a in arrays], dtype=torch.int64)}
+
+
+def _unflat(flat: dict) -> list[np.ndarray]:
+    data, shapes = flat["data"].numpy(), flat["shapes"].numpy()
+    ends = np.cumsum([int(np.prod(shape)) for shape in shapes]).tolist()
+    if (ends[-1] if ends else 0) != len(data):
+        raise ValueError("a buffer field's values do not fill its shapes")
+    starts = [0] + ends[:-1]
+    return [data[a:b].reshape(tuple(int(v) for v in shape)) for a, b, shape in zip(starts, ends, shapes)]
+
+
+WARMSTART_STATE_FILE = "warmstart_state.pt"
+
+
+def save_warmstart_state(run_dir, iteration: int, buffer: Buffer, optimizer: torch.optim.Optimizer) -> None:
+    """What DAgger carries from one iteration to the next besides the weights: the decision
+    buffer and the imitation optimizer. Without them a resumed warm start would fit the next
+    iteration's decisions alone, from fresh Adam moments, which is not the run it continues
+    (and, measured, a worse one: the model card's candidates 5, 6 and 8)."""
+    from pathlib import Path
+
+    from ncm_cli.ncm.io import atomic_torch_save
+
+    atomic_torch_save({"iteration": int(iteration), "buffer": buffer.payload(),
+                       "optimizer": optimizer.state_dict()}, Path(run_dir) / WARMSTART_STATE_FILE)
+
+
+def load_warmstart_state(run_dir, iteration: int, optimizer: torch.optim.Optimizer) -> Buffer | None:
+    """The buffer saved after ``iteration`` (and ``optimizer`` restored), or None when the file is
+    missing, unreadable or from another iteration (a stop between the checkpoint and this file)."""
+    from pathlib import Path
+
+    path = Path(run_dir) / WARMSTART_STATE_FILE
+    if not path.is_file():
+        return None
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+        if int(state["iteration"]) != int(iteration):
+            return None
+        buffer = Buffer.from_payload(state["buffer"])
+        rates = [group["lr"] for group in optimizer.param_groups]
+        optimizer.load_state_dict(state["optimizer"])
+        for group, lr in zip(optimizer.param_groups, rates):  # a rate given on resume wins, as for PPO
+            group["lr"] = lr
+    except (OSError, RuntimeError, KeyError, TypeError, ValueError, EOFError):
+        return None
+    return buffer
 
 
 def discounted_returns(ep: LabelledEpisode, critic: Critic, gamma: float, gamma_steps: float | None = None

@@ -4,7 +4,8 @@ Run directory (``out=`` or runs/train/<time>/): ``config.yaml`` (the composed co
 ``metrics.csv`` (one row per update), ``checkpoint.pt`` (everything to resume), ``model.pt``
 (the actor, for ``planner.checkpoint=``) and ``training_curve.png`` (metrics.csv up to the last
 checkpoint); with ``train.warmstart``, ``warmstart.csv`` and ``warmstart_curve.png`` per DAgger
-iteration; ``commands.yaml``, every invocation. ``resume=<run dir>`` reloads the checkpoint and the
+iteration and ``warmstart_state.pt`` (its buffer, until the first PPO checkpoint);
+``commands.yaml``, every invocation. ``resume=<run dir>`` reloads the checkpoint and the
 config stored in it (plus any ``key=value`` overrides given again, e.g. ``train.updates=2000``),
 drops metric rows newer than the checkpoint, and continues the update counter.
 """
@@ -35,7 +36,8 @@ from ncm_cli.train.checkpoint import (
 )
 from ncm_cli.train.critic import Critic
 from ncm_cli.train.imitation import (
-    WARMSTART_COLUMNS, WARMSTART_FILE, Buffer, check_warmstart, fit, labelled_episode, teacher_config,
+    WARMSTART_COLUMNS, WARMSTART_FILE, WARMSTART_STATE_FILE, Buffer, check_warmstart, fit, labelled_episode,
+    load_warmstart_state, save_warmstart_state, teacher_config,
 )
 from ncm_cli.train.policy import LEARNED, as_policy, new_policy, policy_from_payload
 from ncm_cli.train.ppo import PPOSettings, RolloutBatch, ppo_update
@@ -240,6 +242,9 @@ class Trainer:
                         save_checkpoint(self.run_dir, self.policy, self.critic, self.optimizer, self.rng,
                                         self.counters, self.cfg)
                         saved = update
+                        # A checkpoint with a PPO update ends the warm start for good (_warmstart_left),
+                        # so its buffer (a few hundred MB on long runs) is of no more use.
+                        (self.run_dir / WARMSTART_STATE_FILE).unlink(missing_ok=True)
                         plots.training_curve(self.run_dir, self.rows, self.cfg, progress.console)
                     if snapshot_every > 0 and update % snapshot_every == 0:
                         # Model selection compares fixed snapshots, so they must outlive model.pt.
@@ -289,6 +294,15 @@ class Trainer:
         buffer = Buffer.empty()
         rows = runio.read_csv(self.run_dir / WARMSTART_FILE) if (self.run_dir / WARMSTART_FILE).is_file() else []
         done = int(self.counters.get("warmstart_iteration", 0))
+        if done:
+            kept = load_warmstart_state(self.run_dir, done, optimizer)
+            if kept is None:
+                progress.console.print(
+                    f"[yellow]warning[/]: {self.run_dir / WARMSTART_STATE_FILE} holds no buffer of iteration {done} "
+                    "(a run from before it was saved, or a stop between two writes): the warm start goes on "
+                    "from an empty buffer and a fresh imitation optimizer")
+            else:
+                buffer = kept
         rows = [r for r in rows if str(r.get("iteration", "")).isdigit() and int(r["iteration"]) <= done]
         total = int(t.warmstart_iterations)
         task = progress.add_task(f"warm start ({t.warmstart})", total=total, completed=done, info="")
@@ -333,6 +347,7 @@ class Trainer:
             rows.append(row)
             runio.write_csv(self.run_dir / WARMSTART_FILE, rows, WARMSTART_COLUMNS)
             save_checkpoint(self.run_dir, self.actor, self.critic, self.optimizer, self.rng, self.counters, self.cfg)
+            save_warmstart_state(self.run_dir, iteration, buffer, optimizer)
             plots.warmstart_curve(self.run_dir, rows, self.cfg, progress.console, teacher=str(t.warmstart))
             progress.update(task, advance=1, info=f"student/teacher steps {row['student_vs_teacher']}")
             progress.console.print(
