@@ -16,7 +16,10 @@ from ncm_cli.ncm.planner import actor_from_cfg
 from ncm_cli.ncm.io import model_payload
 from ncm_cli.train.checkpoint import read_checkpoint
 from ncm_cli.train.critic import Critic
-from ncm_cli.train.imitation import Buffer, fit, label_losses, labelled_episode, node_indices, teacher_config
+from ncm_cli.train.imitation import (
+    GRAPH_FIELDS, Buffer, fit, label_losses, labelled_episode, load_warmstart_state, node_indices,
+    save_warmstart_state, teacher_config,
+)
 from ncm_cli.train.rollout import weights_as_bytes
 from ncm_cli.train.trainer import train_cli, train_overrides
 
@@ -178,7 +181,7 @@ def test_a_resumed_warm_start_fits_what_the_uninterrupted_one_fits(tmp_path):
     a = torch.load(whole / "model.pt", weights_only=True)["actor"]
     b = torch.load(halves / "model.pt", weights_only=True)["actor"]
     assert all(torch.equal(a[k], b[k]) for k in a)
-    assert runio.read_csv(whole / "warmstart.csv") [1]["label_loss"] == runio.read_csv(halves / "warmstart.csv")[1]["label_loss"]
+    assert runio.read_csv(whole / "warmstart.csv")[1]["label_loss"] == runio.read_csv(halves / "warmstart.csv")[1]["label_loss"]
 
 
 def test_the_buffer_round_trips_through_its_payload():
@@ -187,19 +190,55 @@ def test_the_buffer_round_trips_through_its_payload():
     critic = Critic.from_cfg(cfg.train)
     buffer = Buffer.empty()
     buffer.add(episodes, critic, 0.99, keep=5)
+    assert any(g.xy_w.size == 0 for g in buffer.graphs)  # the first plan has no history yet: empty arrays too
     back = Buffer.from_payload(buffer.payload())
-    assert back.sizes == buffer.sizes and len(back) == len(buffer)
-    for g, h in zip(buffer.graphs, back.graphs):
-        for name in ("xy_r", "xy_f", "xy_w", "xy_g", "d_rf", "reach_rf", "d_rw", "d_fg"):
-            assert np.array_equal(getattr(g, name), getattr(h, name)) and getattr(g, name).dtype == getattr(h, name).dtype
-    assert all(np.array_equal(x, y) for x, y in zip(buffer.labels, back.labels))
-    for x, y in zip(buffer.tensors(), back.tensors()):
-        assert torch.equal(x, y)
+
+    def same(x: Buffer, y: Buffer) -> None:
+        assert x.sizes == y.sizes and len(x) == len(y)
+        for g, h in zip(x.graphs, y.graphs):
+            for name in GRAPH_FIELDS:
+                assert np.array_equal(getattr(g, name), getattr(h, name)) and getattr(g, name).dtype == getattr(h, name).dtype
+        assert all(np.array_equal(a, b) for a, b in zip(x.labels, y.labels))
+        for a, b in zip(x.tensors(), y.tensors()):
+            assert torch.equal(a, b)
+
+    same(buffer, back)
+    for b in (buffer, back):  # a loaded buffer drops its oldest iteration as the original does
+        b.add(episodes[:1], critic, 0.99, keep=1)
+    same(buffer, back)
     assert len(Buffer.from_payload(Buffer.empty().payload())) == 0
     broken = buffer.payload()
     broken["labels"]["shapes"] = broken["labels"]["shapes"][:-1]
     with pytest.raises(ValueError):
         Buffer.from_payload(broken)
+
+
+def test_a_warm_start_state_that_does_not_fit_is_refused_with_its_reason(tmp_path):
+    import pickle
+
+    cfg = cfg_of()
+    _, episodes = episode_pair(cfg)
+    critic = Critic.from_cfg(cfg.train)
+    actor = actor_from_cfg(cfg.planner)
+    buffer = Buffer.empty()
+    buffer.add(episodes, critic, 0.99, keep=5)
+
+    def optimizer(lr: float):
+        return torch.optim.Adam([{"params": list(actor.parameters()), "lr": lr},
+                                 {"params": list(critic.parameters()), "lr": 1e-3}])
+
+    assert "missing" in load_warmstart_state(tmp_path, 1, "coscan", optimizer(1e-3))[1]
+    save_warmstart_state(tmp_path, 1, buffer, optimizer(1e-3), "coscan")
+    assert "holds iteration 1, the checkpoint 2" in load_warmstart_state(tmp_path, 2, "coscan", optimizer(1e-3))[1]
+    assert "labelled by coscan" in load_warmstart_state(tmp_path, 1, "greedy", optimizer(1e-3))[1]
+    resumed = optimizer(1e-4)  # a rate given on resume replaces the saved one
+    kept, why_not = load_warmstart_state(tmp_path, 1, "coscan", resumed)
+    assert why_not == "" and len(kept) == len(buffer) and resumed.param_groups[0]["lr"] == 1e-4
+    path = tmp_path / "warmstart_state.pt"
+    path.write_bytes(path.read_bytes()[:1000])  # cut short
+    assert "could not be read" in load_warmstart_state(tmp_path, 1, "coscan", optimizer(1e-3))[1]
+    path.write_bytes(pickle.dumps(np.random.default_rng(0), protocol=2))  # an object: weights_only refuses it
+    assert "could not be read" in load_warmstart_state(tmp_path, 1, "coscan", optimizer(1e-3))[1]
 
 
 def test_resume_goes_on_with_the_next_warm_start_iteration(tmp_path):

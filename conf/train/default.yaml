@@ -23,7 +23,8 @@ warmstart: null               # the teacher: a planner of conf/planner (coscan, 
                               # or coscan_oracle, which sees the ground truth);
                               # null: PPO from the start
 warmstart_planner: {}         # planner.* overrides for the teacher: +train.warmstart_planner.tour=tsp
-warmstart_iterations: 10      # DAgger iterations (each: collect, then fit; a checkpoint after each)
+warmstart_iterations: 10      # DAgger iterations (each: collect, then fit; a checkpoint and warmstart_state.pt,
+                              # the buffer and optimizer that resume= goes on with, after each)
 warmstart_episodes: 12        # episodes per iteration, in pairs on one scene and seed: teacher-driven and
                               # student-driven (the student's own states, labelled by the teacher)
 warmstart_epochs: 4           # passes over the buffer per iteration

@@ -260,6 +260,8 @@ def _flat(arrays: list[np.ndarray]) -> dict:
     """Arrays of one dtype and rank as {"data": all their values in one row, "shapes": (n, rank)}."""
     if not arrays:
         return {"data": torch.zeros(0), "shapes": torch.zeros((0, 0), dtype=torch.int64)}
+    if len({a.dtype for a in arrays}) > 1:  # concatenate would widen them, and the round trip would not be exact
+        raise ValueError(f"a buffer field mixes dtypes {sorted({str(a.dtype) for a in arrays})}")
     return {"data": torch.from_numpy(np.concatenate([np.ascontiguousarray(a).ravel() for a in arrays])),
             "shapes": torch.tensor([a.shape for a in arrays], dtype=torch.int64)}
 
@@ -270,13 +272,16 @@ def _unflat(flat: dict) -> list[np.ndarray]:
     if (ends[-1] if ends else 0) != len(data):
         raise ValueError("a buffer field's values do not fill its shapes")
     starts = [0] + ends[:-1]
-    return [data[a:b].reshape(tuple(int(v) for v in shape)) for a, b, shape in zip(starts, ends, shapes)]
+    # Copies, not views: the buffer drops its oldest decisions iteration by iteration, and a view
+    # would keep the whole loaded block alive until the last of them goes.
+    return [data[a:b].reshape(tuple(int(v) for v in shape)).copy() for a, b, shape in zip(starts, ends, shapes)]
 
 
 WARMSTART_STATE_FILE = "warmstart_state.pt"
 
 
-def save_warmstart_state(run_dir, iteration: int, buffer: Buffer, optimizer: torch.optim.Optimizer) -> None:
+def save_warmstart_state(run_dir, iteration: int, buffer: Buffer, optimizer: torch.optim.Optimizer,
+                         teacher: str) -> None:
     """What DAgger carries from one iteration to the next besides the weights: the decision
     buffer and the imitation optimizer. Without them a resumed warm start would fit the next
     iteration's decisions alone, from fresh Adam moments, which is not the run it continues
@@ -285,30 +290,34 @@ def save_warmstart_state(run_dir, iteration: int, buffer: Buffer, optimizer: tor
 
     from ncm_cli.ncm.io import atomic_torch_save
 
-    atomic_torch_save({"iteration": int(iteration), "buffer": buffer.payload(),
+    atomic_torch_save({"iteration": int(iteration), "teacher": str(teacher), "buffer": buffer.payload(),
                        "optimizer": optimizer.state_dict()}, Path(run_dir) / WARMSTART_STATE_FILE)
 
 
-def load_warmstart_state(run_dir, iteration: int, optimizer: torch.optim.Optimizer) -> Buffer | None:
-    """The buffer saved after ``iteration`` (and ``optimizer`` restored), or None when the file is
-    missing, unreadable or from another iteration (a stop between the checkpoint and this file)."""
+def load_warmstart_state(run_dir, iteration: int, teacher: str, optimizer: torch.optim.Optimizer
+                         ) -> tuple[Buffer | None, str]:
+    """(the buffer saved after ``iteration``, "") with ``optimizer`` restored, or (None, why not):
+    the file missing, unreadable, from another iteration (a stop between the checkpoint and this
+    file) or labelled by another teacher (``train.warmstart`` changed on resume)."""
     from pathlib import Path
 
     path = Path(run_dir) / WARMSTART_STATE_FILE
     if not path.is_file():
-        return None
+        return None, f"{path} is missing (a run from before it was saved, or a checkout without it)"
     try:
         state = torch.load(path, map_location="cpu", weights_only=True)
         if int(state["iteration"]) != int(iteration):
-            return None
+            return None, f"{path} holds iteration {int(state['iteration'])}, the checkpoint {iteration}"
+        if str(state["teacher"]) != str(teacher):
+            return None, f"{path} was labelled by {state['teacher']}, the run now imitates {teacher}"
         buffer = Buffer.from_payload(state["buffer"])
-        rates = [group["lr"] for group in optimizer.param_groups]
+        kept = [{k: group[k] for k in ("lr", "eps")} for group in optimizer.param_groups]
         optimizer.load_state_dict(state["optimizer"])
-        for group, lr in zip(optimizer.param_groups, rates):  # a rate given on resume wins, as for PPO
-            group["lr"] = lr
-    except (OSError, RuntimeError, KeyError, TypeError, ValueError, EOFError):
-        return None
-    return buffer
+        for group, settings in zip(optimizer.param_groups, kept):  # values given on resume win, as for PPO
+            group.update(settings)
+    except Exception as exc:  # whatever a damaged file raises (torch.load's unpickler, a wrong layout)
+        return None, f"{path} could not be read ({type(exc).__name__}: {exc})"
+    return buffer, ""
 
 
 def discounted_returns(ep: LabelledEpisode, critic: Critic, gamma: float, gamma_steps: float | None = None

@@ -4,7 +4,7 @@ Run directory (``out=`` or runs/train/<time>/): ``config.yaml`` (the composed co
 ``metrics.csv`` (one row per update), ``checkpoint.pt`` (everything to resume), ``model.pt``
 (the actor, for ``planner.checkpoint=``) and ``training_curve.png`` (metrics.csv up to the last
 checkpoint); with ``train.warmstart``, ``warmstart.csv`` and ``warmstart_curve.png`` per DAgger
-iteration and ``warmstart_state.pt`` (its buffer, until the first PPO checkpoint);
+iteration and ``warmstart_state.pt`` (its buffer and optimizer, until the first PPO checkpoint);
 ``commands.yaml``, every invocation. ``resume=<run dir>`` reloads the checkpoint and the
 config stored in it (plus any ``key=value`` overrides given again, e.g. ``train.updates=2000``),
 drops metric rows newer than the checkpoint, and continues the update counter.
@@ -295,12 +295,10 @@ class Trainer:
         rows = runio.read_csv(self.run_dir / WARMSTART_FILE) if (self.run_dir / WARMSTART_FILE).is_file() else []
         done = int(self.counters.get("warmstart_iteration", 0))
         if done:
-            kept = load_warmstart_state(self.run_dir, done, optimizer)
+            kept, why_not = load_warmstart_state(self.run_dir, done, str(t.warmstart), optimizer)
             if kept is None:
-                progress.console.print(
-                    f"[yellow]warning[/]: {self.run_dir / WARMSTART_STATE_FILE} holds no buffer of iteration {done} "
-                    "(a run from before it was saved, or a stop between two writes): the warm start goes on "
-                    "from an empty buffer and a fresh imitation optimizer")
+                progress.console.print(f"[yellow]warning[/]: {why_not}: the warm start goes on from an empty "
+                                       "buffer and a fresh imitation optimizer")
             else:
                 buffer = kept
         rows = [r for r in rows if str(r.get("iteration", "")).isdigit() and int(r["iteration"]) <= done]
@@ -346,8 +344,10 @@ class Trainer:
             }
             rows.append(row)
             runio.write_csv(self.run_dir / WARMSTART_FILE, rows, WARMSTART_COLUMNS)
-            save_checkpoint(self.run_dir, self.actor, self.critic, self.optimizer, self.rng, self.counters, self.cfg)
-            save_warmstart_state(self.run_dir, iteration, buffer, optimizer)
+            with stop.deferred():  # a stop between the two writes would leave them an iteration apart
+                save_checkpoint(self.run_dir, self.actor, self.critic, self.optimizer, self.rng, self.counters, self.cfg)
+                save_warmstart_state(self.run_dir, iteration, buffer, optimizer, str(t.warmstart))
+            stop.raise_if_requested()
             plots.warmstart_curve(self.run_dir, rows, self.cfg, progress.console, teacher=str(t.warmstart))
             progress.update(task, advance=1, info=f"student/teacher steps {row['student_vs_teacher']}")
             progress.console.print(
