@@ -170,8 +170,13 @@ def _tail(rows: list[dict]) -> float | None:
     return float(np.mean(tails)) if tails else None
 
 
+def _pair_steps(bins: list[list[tuple[dict, dict]]]) -> list[np.ndarray]:
+    """Per non-empty bin, its pairs' steps as an (episodes, 2) array."""
+    return [np.array([[float(a["steps"]), float(b["steps"])] for a, b in p]) for p in bins if p]
+
+
 def bootstrap_se(bins: list[list[tuple[dict, dict]]]) -> float:
-    steps = [np.array([[float(a["steps"]), float(b["steps"])] for a, b in p]) for p in bins]
+    steps = _pair_steps(bins)
     return float(np.mean([m[:, 0] / m[:, 1] for m in _resampled_means(steps)], axis=0).std(ddof=1))
 
 
@@ -180,7 +185,7 @@ def pooled_ratio_se(bins: list[list[tuple[dict, dict]]]) -> float:
     second) over all the pairs pooled, each bin's episodes resampled within the bin: a sweep
     fixes how many episodes each bin has, so a resample that moved episodes between bins would
     add the spread between bins to the error."""
-    steps = [np.array([[float(a["steps"]), float(b["steps"])] for a, b in p]) for p in bins if p]
+    steps = _pair_steps(bins)
     if not steps:
         raise ValueError("pooled_ratio_se needs at least one pair")
     counts = np.array([len(s) for s in steps], dtype=float)

@@ -242,10 +242,11 @@ class Buffer:
     def from_payload(data: dict) -> "Buffer":
         n = int(data["sizes"].sum())
         columns = {name: _unflat(data[name]) for name in GRAPH_FIELDS}
-        if any(len(column) != n for column in columns.values()) or len(_unflat(data["labels"])) != n:
+        labels = _unflat(data["labels"])
+        if any(len(column) != n for column in columns.values()) or len(labels) != n:
             raise ValueError("the buffer's parts disagree on its number of decisions")
         graphs = [GraphInput(**{name: columns[name][i] for name in GRAPH_FIELDS}) for i in range(n)]
-        buffer = Buffer(graphs, _unflat(data["labels"]), [], [], [], [int(v) for v in data["sizes"]])
+        buffer = Buffer(graphs, labels, [], [], [], [int(v) for v in data["sizes"]])
         if n:
             buffer.maps, buffer.scalars, buffer.returns = ([data[k].numpy()] for k in ("maps", "scalars", "returns"))
             if any(len(part[0]) != n for part in (buffer.maps, buffer.scalars, buffer.returns)):
