@@ -243,7 +243,7 @@ class Trainer:
                                         self.counters, self.cfg)
                         saved = update
                         # A checkpoint with a PPO update ends the warm start for good (_warmstart_left),
-                        # so its buffer (a few hundred MB on long runs) is of no more use.
+                        # so its buffer (about 190 MB at the default buffer length) is of no more use.
                         (self.run_dir / WARMSTART_STATE_FILE).unlink(missing_ok=True)
                         plots.training_curve(self.run_dir, self.rows, self.cfg, progress.console)
                     if snapshot_every > 0 and update % snapshot_every == 0:
