@@ -64,8 +64,9 @@ def _validate(cfg: DictConfig) -> None:
 def _sweep_configs(planners: list[str], overrides: list[str]) -> list[DictConfig]:
     """One config per planner. In a sweep, a `planner.KEY=...` override goes to the planners
     that have KEY (`planner=ncm,coscan planner.checkpoint=m.pt`); a key none of them has is an error.
-    `+planner.KEY=...` goes to the planners that lack KEY."""
+    `+planner.KEY=...` goes to the planners that lack KEY and take keys of their own (planner=custom)."""
     from ncm_cli.config import compose
+    from ncm_cli.config_schema import takes_own_keys
 
     if len(planners) <= 1:
         cfg = compose(overrides + [f"planner={p}" for p in planners])
@@ -81,16 +82,18 @@ def _sweep_configs(planners: list[str], overrides: list[str]) -> list[DictConfig
     specific = [o for o in overrides if o.lstrip("+~").startswith("planner.")]
     bases = {p: compose(shared + [f"planner={p}"]) for p in planners}
 
-    def applies(base: DictConfig, item: str) -> bool:
+    def applies(p: str, item: str) -> bool:
         # `+planner.KEY=v` adds a key (a custom planner's own setting) to the planners that lack it.
-        return not has(base, item) if item.startswith("+") and not item.startswith("++") else has(base, item)
+        if item.startswith("+") and not item.startswith("++"):
+            return not has(bases[p], item) and takes_own_keys("planner", p)
+        return has(bases[p], item)
 
     for item in specific:
-        if not any(applies(b, item) for b in bases.values()):
+        if not any(applies(p, item) for p in bases):
             raise NcmError(f"unknown config key '{item.split('=', 1)[0]}' for planners {', '.join(planners)}")
     configs = []
     for p, base in bases.items():
-        cfg = compose(shared + [f"planner={p}"] + [o for o in specific if applies(base, o)])
+        cfg = compose(shared + [f"planner={p}"] + [o for o in specific if applies(p, o)])
         _validate(cfg)
         configs.append(cfg)
     return configs
@@ -389,7 +392,7 @@ def plot_command(
     """Draw a run's figures again from its files (training and warm-start curves, coverage and per-bin figures)."""
     from rich.console import Console
 
-    from ncm_cli.experiments.plots import replot
+    from ncm_cli.experiments.replot import replot
 
     for path in replot(run, _compose(overrides), Console(stderr=True)):
         typer.echo(f"wrote {path}")
@@ -500,10 +503,11 @@ def bench_plan_command(
     as_json: bool = BENCH_JSON,
 ) -> None:
     """Global planning ms of NeuralCoMapping (network alone and with FMM fields) and CoScan."""
+    from ncm_cli.ans.bench import ans_timers
     from ncm_cli.ncm.bench import bench_plan_cli
 
     cfg = _compose(["planner=ncm"] + list(overrides or []))
-    bench_plan_cli(cfg, as_json)
+    bench_plan_cli(cfg, as_json, extra=ans_timers)
 
 
 @bench_app.command("learn")
@@ -516,6 +520,20 @@ def bench_learn_command(
 
     cfg = _compose(["planner=ncm"] + list(overrides or []))
     bench_learn_cli(cfg, as_json)
+
+
+@bench_app.command("stages")
+def bench_stages_command(
+    overrides: Optional[List[str]] = OVERRIDES,
+    stage: Optional[List[str]] = typer.Option(
+        None, "--stage", help="Only this stage (repeatable): frontiers, local_planner, mapping, scene."),
+    as_json: bool = BENCH_JSON,
+) -> None:
+    """Per-call cost of frontier extraction, local planning, mapping and scene / start placement, each against its target."""
+    from ncm_cli.experiments.bench_stages import bench_stages_cli
+
+    cfg = _compose(overrides)
+    bench_stages_cli(cfg, as_json, stage)
 
 
 CONVERSION_ERRORS = ("invalid literal for int()", "could not convert string to float")

@@ -8,21 +8,12 @@ from __future__ import annotations
 
 import functools
 import re
-from pathlib import Path
 
 from omegaconf import DictConfig, OmegaConf
 
+from ncm_cli.config_location import config_dir  # noqa: F401 (re-exported: config.config_dir)
 from ncm_cli.errors import NcmError
 from ncm_cli.types import CameraSpec, MotionSpec, RobotSpec
-
-
-def config_dir() -> Path:
-    """``conf/`` of an installed wheel (packaged as ncm_cli/conf) or of a source checkout."""
-    here = Path(__file__).resolve().parent
-    for candidate in (here / "conf", here.parent / "conf"):
-        if (candidate / "config.yaml").is_file():
-            return candidate
-    raise NcmError(f"ncm's config tree is missing (looked in {here / 'conf'} and {here.parent / 'conf'})")
 
 
 def group_choices(group: str) -> list[str]:
@@ -31,9 +22,16 @@ def group_choices(group: str) -> list[str]:
 
 
 def compose(overrides: list[str] | None = None, config_name: str = "config") -> DictConfig:
-    """Compose ``config_name`` plus Hydra overrides; bad overrides raise a one-line NcmError."""
-    cfg = _compose(overrides, config_name)
+    """Compose ``config_name`` plus Hydra overrides; bad overrides raise a one-line NcmError.
+
+    The result is checked against the annotations of conf/ (ncm_cli/config_schema.py): a value
+    of the wrong type or out of range, or an unknown key, is refused here, before any command
+    starts a worker or writes a file."""
+    from ncm_cli import config_schema
+
+    cfg, choices = _compose_with_choices(overrides, config_name)
     _check_switches(cfg, overrides or [], config_name)
+    config_schema.check(cfg, choices, config_name)
     return cfg
 
 
@@ -69,24 +67,33 @@ def _defaults(group_choices_given: tuple[str, ...], config_name: str) -> DictCon
 
 
 def _compose(overrides: list[str] | None, config_name: str) -> DictConfig:
+    return _compose_with_choices(overrides, config_name)[0]
+
+
+def _compose_with_choices(overrides: list[str] | None, config_name: str) -> tuple[DictConfig, dict]:
+    """The composed config and the option Hydra chose for each config group (``planner: coscan``)."""
     from hydra import compose as hydra_compose
     from hydra import initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
     from hydra.errors import HydraException
+    from omegaconf import open_dict
     from omegaconf.errors import OmegaConfBaseException
 
     overrides = [_quote_string_value(item) for item in (overrides or [])]
     GlobalHydra.instance().clear()
     try:
         with initialize_config_dir(config_dir=str(config_dir()), version_base=None):
-            cfg = hydra_compose(config_name=config_name, overrides=overrides)
+            cfg = hydra_compose(config_name=config_name, overrides=overrides, return_hydra_config=True)
     except (HydraException, OmegaConfBaseException, ValueError) as exc:
         raise NcmError(_one_line_hydra_error(str(exc), overrides)) from None
     finally:
         GlobalHydra.instance().clear()
+    choices = dict(OmegaConf.to_container(cfg.hydra.runtime.choices))
+    with open_dict(cfg):
+        del cfg["hydra"]
     OmegaConf.set_readonly(cfg, False)
     OmegaConf.set_struct(cfg, True)
-    return cfg
+    return cfg, {group: option for group, option in choices.items() if not group.startswith("hydra/")}
 
 
 def _quote_string_value(item: str) -> str:
@@ -111,11 +118,25 @@ def _one_line_hydra_error(message: str, overrides: list[str]) -> str:
         key = missing_key.group(1)
         top = key.split(".")[0]
         hint = f"; config groups: {', '.join(_groups())}" if top in _groups() else ""
-        return f"unknown config key '{key}'{hint} (see `ncm <command> --cfg` for valid keys)"
+        return _unknown_key(key, overrides, hint)
     if "mismatched input" in message or "no viable alternative" in message or "token recognition" in message:
         return f"cannot parse overrides {' '.join(overrides)!r}: write them as key=value"
     first = next((line.strip() for line in message.splitlines() if line.strip()), message)
     return f"bad config: {first}"
+
+
+def _unknown_key(key: str, overrides: list[str], hint: str = "") -> str:
+    """The one line for an unknown key, naming the nearest keys of the groups chosen (or of any
+    option, where those cannot be composed)."""
+    from ncm_cli import config_schema
+
+    groups = set(_groups())
+    chosen = tuple(item for item in overrides if override_key(item) in groups and "=" in item)
+    try:
+        valid = config_schema.leaf_paths_of(_defaults(chosen, "config"))
+    except NcmError:
+        valid = config_schema.all_paths()
+    return config_schema.unknown_key_message(key, valid, hint)
 
 
 def _groups() -> list[str]:

@@ -204,9 +204,12 @@ def test_sigterm_stops_a_ray_sweep_like_ctrl_c_and_says_how_to_resume(tmp_path):
     out = tmp_path / "run"
     # Its own private local Ray: ray.init's SIGTERM handler must not replace ncm's.
     proc = start_ncm("eval", *ONE_SHORT_ONE_LONG, "log.mcap=false", "executor=ray", "--jobs", "2", "--out", str(out))
-    stderr, sent = terminate_once_started(proc, out, settle_s=1.0)
+    # Waits for the exit under a hang guard far above a normal stop, not a timing bound.
+    stderr, _ = terminate_once_started(proc, out, settle_s=1.0)
     assert proc.returncode == 130, stderr
-    assert time.time() - sent < 30  # it did not wait for the large episode
+    # It did not wait for the large episode: no row of it, whatever the short one managed.
+    kept = rows_by_job(out) if (out / "episodes.csv").is_file() else {}
+    assert all(spec == "procedural:small:0" for spec, _, _ in kept), kept
     assert f"resume with `ncm eval resume={out}`" in stderr.replace("\n", "") and "Traceback" not in stderr
 
 

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import numpy as np
@@ -105,8 +104,28 @@ def test_is_frontier_matches_extract_on_random_maps():
     assert not is_frontier(occ, np.array([[-1, 5], [70, 0]]), CFG).any()
 
 
-def test_speed_on_600x600_map():
-    """A few ms on a 600x600 map (measured and printed)."""
+def _reference_frontier_mask(occ, cfg):
+    """The frontier rule of ncm_cli/frontiers/extract.py written with scipy's morphology on the
+    whole map (no crop): close the explored mask (outside the map counts as explored), keep the
+    closed cells 4-adjacent to a not-closed one that are open, drop those near obstacles."""
+    from scipy import ndimage
+
+    pad = 4
+    e = np.pad(occ.explored, pad, constant_values=True)
+    box = np.ones((3, 3), bool)
+    closed = ndimage.binary_erosion(ndimage.binary_dilation(e, box), box, border_value=1)
+    cross = ndimage.generate_binary_structure(2, 1)
+    boundary = (closed & ~ndimage.binary_erosion(closed, cross, border_value=1))[pad:-pad, pad:-pad]
+    k = int(cfg.obstacle_clearance_cells)
+    yy, xx = np.mgrid[-k : k + 1, -k : k + 1]
+    near = ndimage.binary_dilation(occ.occupied, yy**2 + xx**2 <= k * k)
+    return boundary & occ.explored & ~occ.occupied & ~near
+
+
+def test_600x600_map_matches_a_whole_map_reference():
+    """The map of `ncm bench stages` (its speed target lives there): the cropped extraction
+    gives the cells of a plain whole-map reference, every pool one node among its own cells,
+    the same answer on every call, and ``is_frontier`` agrees on the nodes and on probes."""
     rng = np.random.default_rng(0)
     geom = GridGeometry(shape=(600, 600), resolution=0.1, origin=(0.0, 0.0))
     yy, xx = np.mgrid[0:600, 0:600]
@@ -114,20 +133,20 @@ def test_speed_on_600x600_map():
     explored &= ~((yy % 60 < 8) & (xx % 70 < 10))  # unknown pockets: lots of frontier
     occupied = explored & ((yy % 50 == 0) | (xx % 50 == 0)) & (xx % 50 > 10)
     occ = OccupancyMap(geom, explored, occupied)
-    extract_frontiers(occ, CFG)
-    reps = 20
-    t0 = time.perf_counter()
-    for _ in range(reps):
-        fs = extract_frontiers(occ, CFG)
-    ms = (time.perf_counter() - t0) / reps * 1e3
-    goals = fs.nodes[:9]
-    t0 = time.perf_counter()
-    for _ in range(200):
-        is_frontier(occ, goals, CFG)
-    check_us = (time.perf_counter() - t0) / 200 * 1e6
-    print(f"frontiers: extract {ms:.2f} ms on 600x600 ({len(fs.cells)} cells, {len(fs.nodes)} nodes); "
-          f"is_frontier(9 goals) {check_us:.0f} us")
-    assert ms < 30.0 and check_us < 2000  # loose bounds for a shared machine
+    fs = extract_frontiers(occ, CFG)
+    want = _reference_frontier_mask(occ, CFG)
+    assert len(fs.cells) > 1000
+    np.testing.assert_array_equal(fs.cells, np.argwhere(want))
+    k = int(round(CFG.node_m / geom.resolution))
+    pools = np.unique(fs.cells // k, axis=0)
+    assert len(fs.nodes) == len(pools) and fs.node_sizes.sum() == len(fs.cells)
+    assert want[fs.nodes[:, 0], fs.nodes[:, 1]].all()
+    again = extract_frontiers(occ, CFG)
+    for a, b in ((fs.cells, again.cells), (fs.nodes, again.nodes), (fs.node_sizes, again.node_sizes)):
+        np.testing.assert_array_equal(a, b)
+    assert is_frontier(occ, fs.nodes[:9], CFG).all()
+    probe = np.stack([rng.integers(0, 600, 500), rng.integers(0, 600, 500)], axis=1)
+    np.testing.assert_array_equal(is_frontier(occ, probe, CFG), want[probe[:, 0], probe[:, 1]])
 
 
 def slot_room(res=0.1):

@@ -11,7 +11,7 @@ from omegaconf import OmegaConf
 from ncm_cli.config import compose
 from ncm_cli.errors import NcmError
 from ncm_cli.experiments import runio
-from ncm_cli.experiments.plots import replot
+from ncm_cli.experiments.replot import replot
 from ncm_cli.ncm.planner import actor_from_cfg
 from ncm_cli.ncm.io import model_payload
 from ncm_cli.train.checkpoint import read_checkpoint
@@ -271,14 +271,13 @@ def test_resume_goes_on_with_the_next_warm_start_iteration(tmp_path):
         ("train.warmstart=ncm", "the teacher must be another planner"),
         ("train.warmstart=nope", "nope"),
         ("train.warmstart_episodes=3", "must be even"),
-        ("train.warmstart_iterations=0", "train.warmstart_iterations must be >= 1"),
-        ("train.updates=-1", "0 only with train.warmstart"),
+        ("train.warmstart_iterations=0", "train.warmstart_iterations=0 is not valid: expected an integer >= 1"),
+        ("train.updates=-1", "train.updates=-1 is not valid: expected an integer >= 0"),
     ],
 )
 def test_bad_warm_start_settings_are_one_line(tmp_path, override, message):
-    cfg = compose(train_overrides(SHORT + ["train.warmstart=coscan", override, f"out={tmp_path / 'r'}"]))
-    with pytest.raises(NcmError, match=message):
-        train_cli(cfg)
+    with pytest.raises(NcmError, match=message):  # refused when composed (the schema) or when training starts
+        train_cli(compose(train_overrides(SHORT + ["train.warmstart=coscan", override, f"out={tmp_path / 'r'}"])))
 
 
 def test_warm_start_returns_discount_by_the_cycle_length_with_gamma_steps():

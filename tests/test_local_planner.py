@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import numpy as np
@@ -205,8 +204,10 @@ def test_goal_next_to_a_wall_and_robot_inside_a_margin():
     assert status == OK and wp[1] < robot[1]
 
 
-def test_local_planner_speed_on_300x400_map():
-    """Target: mean <= 1 ms per robot-step amortised, 300x400 map, goals ~5 m away."""
+def test_local_planner_reuses_fields_while_driving_a_300x400_map():
+    """The drive of `ncm bench stages` (its 1 ms per robot-step target lives there): 600 steps,
+    goals ~5 m away, the walls revealed as the robot goes; a field serves several steps, every
+    waypoint lies off the walls, and the robot never bumps."""
     rng = np.random.default_rng(1)
     h, w = 300, 400
     walls = walled((h, w))
@@ -237,7 +238,7 @@ def test_local_planner_speed_on_300x400_map():
 
     cell = geom.world_to_cell(sim.pose[:2])
     goal = new_goal(cell)
-    elapsed, calls, since_goal, bumped, reached = 0.0, 0, 0, False, 0
+    calls, since_goal, bumped, reached = 0, 0, False, 0
     for step in range(600):
         cell = geom.world_to_cell(sim.pose[:2])
         r0, c0 = max(0, cell[0] - 32), max(0, cell[1] - 32)
@@ -245,22 +246,18 @@ def test_local_planner_speed_on_300x400_map():
         known[win] |= walls[win] & ((yy[win] - cell[0]) ** 2 + (xx[win] - cell[1]) ** 2 <= 32**2)
         if since_goal >= 25:  # the global planner re-plans every 25 steps
             goal, since_goal = new_goal(cell), 0
-        t0 = time.perf_counter()
         wp, status = planner.next_waypoint(occ, 0, cell, goal)
-        elapsed += time.perf_counter() - t0
         calls += 1
         since_goal += 1
         if status != OK:
             reached += status == REACHED
             goal, since_goal = new_goal(cell), 0
             continue
+        assert geom.inside(wp[None])[0] and not walls[wp[0], wp[1]]
         action = ctrl.act(sim.pose[None], geom.cell_to_world(wp)[None], np.array([bumped]))[0]
         bumped = sim.step(action)
-    ms = elapsed / calls * 1e3
-    print(f"local planner: {ms:.3f} ms per robot-step over {calls} calls, "
-          f"{planner.fields_computed} FMM fields, {sim.bumps} bumps")
-    assert planner.fields_computed < calls / 5
-    assert ms < 5.0  # loose bound for a shared machine; the target is 1 ms
+    assert 0 < planner.fields_computed < calls / 5
+    assert sim.bumps == 0  # walls appearing on the way are driven around, not into
 
 
 def test_other_robots_are_avoided_goal_taken_and_door_plugged():

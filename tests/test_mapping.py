@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 import pytest
 from omegaconf import OmegaConf
@@ -197,8 +195,11 @@ def test_update_returns_snapshots_and_reset_forgets():
     assert not mapper.explored.any() and not mapper.occupied.any() and mapper.n_robots == 0
 
 
-def test_speed_per_robot_update():
-    """Target <= 1 ms per robot per update for 128x128 depth (measured and printed)."""
+def test_repeated_updates_on_a_600x600_map_are_stable_and_live():
+    """The setup of `ncm bench stages` (its 1 ms per robot per update target lives there): three
+    robots, 128 x 128 depth, a 600 x 600 map. ``copy=False`` hands out the live arrays; the same
+    observation again changes nothing after the first update; only the wall and the box are
+    occupied, and the wall where a robot faces it."""
     geom, heights = room(60.0, 60.0)  # a 600 x 600 map
     heights[:, 330] = 2.5
     heights[250:260, 310:320] = 0.4
@@ -206,15 +207,19 @@ def test_speed_per_robot_update():
     depth = np.stack([render_depth(heights, geom, p, ROBOT.camera) for p in poses])
     obs = Observation(0, poses, depth, np.zeros(3, bool))
     mapper = Mapper(geom, ROBOT, CFG)
+    first = mapper.update(obs)  # a snapshot
     for _ in range(3):
-        mapper.update(obs, copy=False)
-    reps = 50
-    t0 = time.perf_counter()
-    for _ in range(reps):
-        mapper.update(obs, copy=False)
-    per_robot_ms = (time.perf_counter() - t0) / reps / len(poses) * 1e3
-    print(f"mapping: {per_robot_ms:.3f} ms per robot per update (3 robots, 600x600 map)")
-    assert per_robot_ms < 5.0  # loose bound for a shared CI machine; the target is 1 ms
+        live = mapper.update(obs, copy=False)
+        assert live.explored is mapper.explored and live.occupied is mapper.occupied
+        np.testing.assert_array_equal(live.explored, first.explored)
+        np.testing.assert_array_equal(live.occupied, first.occupied)
+    assert live.explored is not first.explored
+    rows, cols = np.nonzero(live.occupied)
+    assert len(rows) > 0 and np.all(heights[rows, cols] > CFG.obstacle_min_height_m)
+    assert live.occupied[300, 330] and not live.explored[:, 331:].any()  # nothing seen behind the wall
+    assert live.explored[300, 312:330].all()  # open up to it on the first robot's axis
+    assert np.array_equal(mapper.explored_by_robot.any(axis=0), live.explored)
+    assert np.all(mapper.explored_cells_by_robot() > 0)
 
 
 def test_grid_backend_room_is_mapped_by_the_whole_stack():

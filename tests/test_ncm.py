@@ -705,19 +705,19 @@ def test_models_that_cannot_be_averaged_are_one_line_errors(base_cfg, tmp_path):
         average_models([c, d], a / "x.pt")
 
 
-def test_network_speed_smoke(base_cfg):
-    """Loose bound (shared CI cores); the real figure is `ncm bench plan`."""
-    import time
-
+def test_network_decides_on_a_graph_of_the_benchmark_size(base_cfg):
+    """A graph of `ncm bench plan`'s size (3 robots, 300 frontier nodes, 40 + 40 history nodes):
+    each robot gets a node of its own that it reaches, the same on every call. How fast is
+    `ncm bench plan`'s to measure (plan_ms.ncm_network, the README's 10 ms target), not a test's."""
     model = actor(base_cfg)
     planner = NeuralCoMappingPlanner(planner_cfg(base_cfg), actor=model)
     g = random_graph(np.random.default_rng(11), 3, 300, 40, 40, unreachable=0.0)
     rng = np.random.default_rng(0)
-    planner.decide(g, rng)
-    t = time.process_time()
+    idx, log_prob, log_p = planner.decide(g, rng)
+    assert log_p.shape == (3, 300) and np.isfinite(log_p).all() and np.isfinite(log_prob)
+    assert idx.shape == (3,) and len(set(idx.tolist())) == 3 and g.reach_rf[np.arange(3), idx].all()
     for _ in range(5):
-        planner.decide(g, rng)
-    assert (time.process_time() - t) / 5 < 0.1
+        assert planner.decide(g, rng)[0].tolist() == idx.tolist()
 
 
 SMALL_BENCH = ["planner.bench.scene=procedural:small:0", "planner.bench.frontiers=20",
@@ -749,9 +749,10 @@ def test_bench_plan_json_reports_both_cases():
 
 
 @pytest.mark.slow
-def test_bench_plan_large_map_is_office_g_and_the_cap_bounds_its_cost():
+def test_bench_plan_large_map_is_office_g_and_the_cap_bounds_its_graph():
     """The real large case (office_g, thousands of history nodes): the bundled model on its
-    unbounded graph against the same weights capped at 64."""
+    unbounded graph against the same weights capped at 64. What the cap saves in time is
+    `ncm bench plan`'s to measure (the README's office_g row), not a test's."""
     from ncm_cli.ncm.bench import bench_plan
 
     cheap = ["planner.bench.large_map.repeats=1", *SMALL_BENCH]
@@ -759,7 +760,8 @@ def test_bench_plan_large_map_is_office_g_and_the_cap_bounds_its_cost():
     capped = bench_plan(compose(["planner=ncm", "planner.history_max_nodes=64", *cheap]))["large_map"]
     assert full["snapshot"]["scene"].endswith("office_g.yaml") and full["snapshot"]["explored_m2"] > 2000
     assert full["snapshot"]["graph_history_goals"] > 2000 and capped["snapshot"]["graph_history_goals"] <= 64
-    assert capped["plan_cpu_ms"]["ncm_network"] < full["plan_cpu_ms"]["ncm_network"] / 5
+    assert 0 < capped["snapshot"]["graph_history_robots"] <= 64 < full["snapshot"]["graph_history_robots"]
+    assert all(v > 0 for case in (full, capped) for v in case["plan_cpu_ms"].values())
 
 
 def test_bench_learn_times_the_actor_update_and_leaves_no_gradients():

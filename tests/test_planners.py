@@ -516,11 +516,18 @@ def time_planner(cfg, occ, frontiers, robots, repeats: int) -> float:
 
 
 @pytest.mark.slow
-def test_coscan_speed_on_lab_ipa(cfgs):
+def test_coscan_plans_on_lab_ipa(cfgs):
+    """CoScan on a real map mid-episode: a goal for every robot, the same on a fresh planner and
+    oracle. How fast (the 40 ms target per plan on lab_ipa) is `ncm bench episode`'s to measure
+    (plan_ms.coscan), not a test's."""
     occ, frontiers, robots = lab_ipa_snapshot()
-    ms = time_planner(cfgs["coscan"], occ, frontiers, robots, repeats=10)
-    # The target is 40 ms; the margin absorbs a loaded shared test machine.
-    assert ms < 80.0, f"CoScan {ms:.1f} ms"
+    plans = []
+    for _ in range(2):
+        planner = make_planner(cfgs["coscan"].planner)
+        planner.reset(len(robots))
+        plans.append(planner.plan(context(occ, frontiers, robots, cfgs["coscan"])))
+    assert all(a.has_goal().all() for a in plans)
+    assert plans[0].goals.tolist() == plans[1].goals.tolist()
 
 
 if __name__ == "__main__":  # python tests/test_planners.py: planning times on realistic snapshots

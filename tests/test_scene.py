@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import numpy as np
@@ -77,15 +76,13 @@ def test_conf_bin_ranges_lie_in_the_paper_bins(cfg):
 
 
 @pytest.mark.parametrize("bin_name", BINS)
-def test_every_bin_generates_in_range_fast_and_deterministic(cfg, bin_name):
+def test_every_bin_generates_in_range_and_deterministic(cfg, bin_name):
+    """(How fast: `ncm bench stages`, scene.procedural_load_s.)"""
     lo, hi = cfg.procedural.bins[bin_name].min_m2, cfg.procedural.bins[bin_name].max_m2
     family = "mp3d" if bin_name.startswith("mp3d") else "gibson"
     plans = []
     for seed in range(5):
-        t = time.perf_counter()
         scene = load_scene(f"procedural:{bin_name}:{seed}", cfg)
-        elapsed = time.perf_counter() - t
-        assert elapsed < 0.5, f"{bin_name}:{seed} took {elapsed:.2f} s"
         area = scene.free_area_m2
         assert lo <= area < hi
         assert size_bin(area, family) == bin_name == scene_bin(scene)
@@ -192,16 +189,15 @@ def test_bad_scene_specs(cfg, spec, match):
 
 
 @needs_maps
-def test_ros_maps_load_with_orientation_and_speed(cfg):
+def test_ros_maps_load_with_orientation(cfg):
+    """(How fast office_g loads: `ncm bench stages`, scene.rosmap_load_s.)"""
     for yaml_path in sorted(IPA.glob("*.yaml")):
         scene = load_scene(str(yaml_path), cfg)
         img = Image.open(yaml_path.with_suffix(".png"))
         assert scene.occupancy.shape == (img.height, img.width)
         assert scene.geometry.resolution == 0.05
         assert explorable_area_m2(scene) > 250 and scene_bin(scene) == "large"
-    t = time.perf_counter()
     office = load_scene(str(IPA / "office_g.yaml"), cfg)
-    assert time.perf_counter() - t < 1.0
     assert 2700 < explorable_area_m2(office) < 3000
 
 
@@ -369,14 +365,26 @@ def test_start_poses_on_a_real_map(cfg):
         _check_starts(scene, sample_start_poses(scene, 4, np.random.default_rng(seed), cfg), cfg)
 
 
-def test_too_many_robots(cfg):
+def test_too_many_robots(cfg, monkeypatch):
+    """Giving up is bounded by work, not by a clock (how long it takes: `ncm bench stages`,
+    scene.too_many_robots_s): a placement that cannot succeed tries ``start_attempts`` clusters,
+    and a team the area cannot hold is refused before any."""
+    from ncm_cli.scene import starts
+
+    placed = []
+    place = starts._place
+    monkeypatch.setattr(starts, "_place", lambda *a, **k: placed.append(a[2]) or place(*a, **k))
     scene = load_scene("procedural:small:0", cfg)
-    t = time.perf_counter()
-    # 50 fit since the separation scales with the team; 100 do not (the placement tries and fails),
-    # and 500 cannot by area alone (refused before any attempt).
+    # 50 fit since the separation scales with the team; 80 do not (the placement tries and fails),
+    # and 100 and 500 cannot by area alone (refused before any attempt).
+    assert len(sample_start_poses(scene, 50, np.random.default_rng(0), cfg)) == 50
+    placed.clear()
+    _one_line_error(sample_start_poses, scene, 80, np.random.default_rng(0), cfg, match="at most .* fit with")
+    assert placed == [80] * int(cfg.scene_loading.start_attempts)
+    placed.clear()
     _one_line_error(sample_start_poses, scene, 100, np.random.default_rng(0), cfg, match="cannot place 100 robots")
     _one_line_error(sample_start_poses, scene, 500, np.random.default_rng(0), cfg, match="holds at most")
-    assert time.perf_counter() - t < 30.0
+    assert placed == []
     _one_line_error(sample_start_poses, scene, 0, np.random.default_rng(0), cfg)
 
 
@@ -441,7 +449,10 @@ def test_y_up_glb_and_ply(mesh_cfg, tmp_path):
     assert np.array_equal(occ == FREE, glb.occupancy == FREE)
     copy = trimesh.load(str(glb.mesh_path), force="mesh", process=False)
     assert abs(copy.bounds[0, 2]) < 1e-6 and abs(copy.bounds[1, 2] - plan.wall_height) < 1e-6
-    _one_line_error(load_scene, str(tmp_path / "plan.glb"), compose(["scene_loading.mesh_up_axis=x"]), match="z or y")
+    _one_line_error(compose, ["scene_loading.mesh_up_axis=x"], match="mesh_up_axis='x' is not valid")  # the schema
+    bad_axis = compose([f"scene_loading.mesh_cache_dir={tmp_path / 'cache'}"])
+    bad_axis.scene_loading.mesh_up_axis = "x"  # built in code, past the schema: the loader's own check
+    _one_line_error(load_scene, str(tmp_path / "plan.glb"), bad_axis, match="z or y")
 
 
 def test_samurai_monastery(tmp_path):

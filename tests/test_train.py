@@ -144,7 +144,7 @@ def synthetic_batch(cfg, n=24, seed=0) -> RolloutBatch:
         graphs.append(g)
         actions.append(rng.integers(nf, size=nr))
     from ncm_cli.ncm.graph import collate
-    from ncm_cli.train.ppo import padded_actions
+    from ncm_cli.train.batching import padded_actions
 
     with torch.no_grad():
         logp, _ = actor.evaluate(collate(graphs), padded_actions(actions))
@@ -407,11 +407,11 @@ def test_training_on_cuda_without_a_gpu_is_one_line_before_any_rollout(tmp_path)
 
 
 def test_an_episode_weight_outside_0_1_is_one_line_before_any_rollout(tmp_path):
-    assert_train_refuses_in_one_line(tmp_path, "train.episode_weight=2", "train.episode_weight must be in [0, 1]")
+    assert_train_refuses_in_one_line(tmp_path, "train.episode_weight=2", "train.episode_weight=2 is not valid: expected a number >= 0 and <= 1")
 
 
 def test_a_negative_snapshot_interval_is_one_line_before_any_rollout(tmp_path):
-    assert_train_refuses_in_one_line(tmp_path, "train.snapshot_every=-1", "train.snapshot_every must be >= 0")
+    assert_train_refuses_in_one_line(tmp_path, "train.snapshot_every=-1", "train.snapshot_every=-1 is not valid: expected an integer >= 0")
 
 
 def test_the_learner_moves_to_its_device_and_back(cfg, monkeypatch):

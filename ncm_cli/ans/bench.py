@@ -1,5 +1,7 @@
 """``ncm bench plan``'s ANS rows: one whole ``plan()`` of ANS-Cen and of ANS-DeCen on the
-benchmark's snapshot (``ncm_cli.ncm.bench``), beside NeuralCoMapping's and CoScan's.
+benchmark's snapshot (``ncm_cli.ncm.bench``), beside NeuralCoMapping's and CoScan's. The command
+hands ``ans_timers`` to ``ncm_cli.ncm.bench.bench_plan`` as its ``extra`` rows, so that the
+NeuralCoMapping package needs nothing of this one.
 
 A decision is: the input planes of the map (ANS-DeCen: one set per robot, from its own map), the
 network's forward pass, and the goal projection (one reachability per map). The snapshot has one
@@ -10,6 +12,7 @@ otherwise an untrained one of the configured architecture: the cost is the same.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import replace
 
 import torch
@@ -46,6 +49,20 @@ def ans_planners(cfg: DictConfig, robots: int) -> dict:
         pcfg = compose([f"planner={kind}"]).planner
         out[kind] = cls(pcfg, net=bench_net(pcfg, kind, robots, float(cfg.mapping.cell_m)))
     return out
+
+
+def ans_timers(cfg: DictConfig, robots: int) -> Callable[[PlanningContext], dict]:
+    """``ncm_cli.ncm.bench.ExtraRows`` of both ANS planners (``ans_planners``): on a snapshot's
+    context, one context with a map per robot (``ans_context``) shared by both, each planner
+    warmed up on it, then "ans_cen" / "ans_decen" -> one whole ``plan()`` on it."""
+    planners = ans_planners(cfg, robots)
+
+    def on(ctx: PlanningContext) -> dict:
+        ans_ctx = ans_context(ctx)
+        warm_up(planners, ans_ctx)
+        return {kind: (lambda p=p: ans_plan(p, ans_ctx)) for kind, p in planners.items()}
+
+    return on
 
 
 def ans_context(ctx: PlanningContext) -> PlanningContext:

@@ -20,6 +20,7 @@ from omegaconf import DictConfig, OmegaConf
 from ncm_cli import stop
 from ncm_cli.config import robot_spec
 from ncm_cli.controller import Controller
+from ncm_cli.episode.metrics import longest_stall
 from ncm_cli.errors import NcmError
 from ncm_cli.frontiers import extract_frontiers, is_frontier
 from ncm_cli.geodesic import GeodesicOracle, GeodesicSettings
@@ -55,6 +56,8 @@ class EpisodeResult:
     overlap_ratio: float
     explored_m2: float
     plans: int
+    longest_stall_steps: int  # the longest stretch gaining less than episode.stall_gain_pt of coverage
+    goal_switches: float  # robots per plan whose unreached, still-frontier goal moved (episode.goal_switch_m)
     coverage_curve: list[float] = field(default_factory=list, repr=False)  # per step
 
     def row(self) -> dict:
@@ -117,6 +120,10 @@ def frontier_reachability(cfg: DictConfig) -> str:
     return value
 
 
+# Configs stored before these keys existed (a resumed run) get the values of conf/episode/default.yaml.
+EPISODE_METRIC_DEFAULTS = {"stall_gain_pt": 0.1, "goal_switch_m": 1.0}
+
+
 def check_episode_config(cfg: DictConfig) -> None:
     """Fail before any episode starts on a value the loop would only trip over later."""
     frontier_reachability(cfg)
@@ -126,6 +133,14 @@ def check_episode_config(cfg: DictConfig) -> None:
             raise NcmError(f"episode.{key} must be a number >= 0, got {value!r}")
     if base + per_m2 <= 0:
         raise NcmError("the step cap episode.max_steps_base + episode.max_steps_per_m2 x area must be > 0; both are 0")
+    for key, low in (("stall_gain_pt", "> 0"), ("goal_switch_m", ">= 0")):
+        value = cfg.episode.get(key, EPISODE_METRIC_DEFAULTS[key])
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) \
+                or value < 0 or (low == "> 0" and value == 0):
+            raise NcmError(f"episode.{key} must be a number {low}, got {value!r}")
+    plan_every = cfg.planner.get("plan_every")
+    if isinstance(plan_every, bool) or not isinstance(plan_every, int) or plan_every < 0:
+        raise NcmError(f"planner.plan_every must be a whole number of steps >= 0 (0: no timer), got {plan_every!r}")
 
 
 def episode_rngs(seed: int) -> tuple[np.random.Generator, np.random.Generator]:
@@ -251,7 +266,9 @@ class Episode:
             still_steps = 0
             done_reason = "max_steps"
             goal_reached_m = float(cfg.episode.goal_reached_m)
-            plan_every = int(cfg.planner.plan_every)
+            plan_every = int(cfg.planner.plan_every)  # 0: no timer, events alone
+            switch_cells = float(cfg.episode.get("goal_switch_m", EPISODE_METRIC_DEFAULTS["goal_switch_m"])) / geometry.resolution
+            switches: list[int] = []  # per plan after the first
             min_gap = max(1, int(cfg.episode.min_replan_interval_steps))
             last_plan_step = None
             look_steps = np.zeros(n, dtype=np.int64)
@@ -273,7 +290,7 @@ class Episode:
                     goal_not_frontier=has_goal & ~_frontier_goals(occ, assignment, cfg_frontiers),
                     goals_left=int(has_goal.sum()),
                 )
-                due = last_plan_step is None or step - last_plan_step >= plan_every
+                due = last_plan_step is None or (plan_every > 0 and step - last_plan_step >= plan_every)
                 # A robot that reached (or gave up on) its goal since the last plan waits for one; a
                 # robot the planner left without a goal does not trigger a replan every step.
                 idle = replan_when_idle and bool(goal_reached.any())
@@ -293,8 +310,13 @@ class Episode:
                         truth=truth if privileged else None,
                     )
                     self.step, self.occ, self.obs = step, occ, obs
+                    previous = assignment
                     assignment = yield ctx
                     plan_ms.append((time.perf_counter() - t0) * 1000.0)
+                    if last_plan_step is not None:
+                        live = previous.has_goal() & ~goal_reached & ~events.goal_not_frontier
+                        moved = np.abs(assignment.goals - previous.goals).max(axis=1) > switch_cells
+                        switches.append(int((live & moved).sum()))
                     goal_reached[:] = False
                     last_plan_step = step
                     if observer is not None and hasattr(observer, "on_plan"):
@@ -386,6 +408,9 @@ class Episode:
             overlap_ratio=round(float(mapper.overlap_ratio()), 4),
             explored_m2=round(occ.open_cells() * cell_area, 2),
             plans=len(plan_ms),
+            longest_stall_steps=longest_stall(
+                coverage_curve, float(cfg.episode.get("stall_gain_pt", EPISODE_METRIC_DEFAULTS["stall_gain_pt"])) / 100.0),
+            goal_switches=round(float(np.mean(switches)) if switches else 0.0, 3),
             coverage_curve=coverage_curve,
         )
         self.result = result

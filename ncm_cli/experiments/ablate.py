@@ -134,6 +134,7 @@ def _train_hint(variant: Variant) -> str:
 
 def variant_configs(base: DictConfig, variants: list[Variant]) -> tuple[list[DictConfig], list[str]]:
     """One config per runnable variant, and a line per variant skipped for want of a model."""
+    from ncm_cli.config_schema import check_values
     from ncm_cli.planners import make_planner
 
     configs, skipped = [], []
@@ -144,6 +145,10 @@ def variant_configs(base: DictConfig, variants: list[Variant]) -> tuple[list[Dic
             current, value = base.planner[key], variant.settings[key]
             if isinstance(current, bool) and not isinstance(value, bool):
                 raise NcmError(f"ablate variant {variant.name}: planner.{key} takes true or false, got {value!r}")
+        try:  # each setting against its annotation in conf/planner/ncm.yaml, as `planner.KEY=` would be
+            check_values({"planner": dict(variant.settings)}, [f"planner.{key}" for key in variant.settings])
+        except NcmError as exc:
+            raise NcmError(f"ablate variant {variant.name}: {exc}") from None
         cfg = OmegaConf.merge(base, {"planner": {**variant.settings, "label": variant.label}})
         try:
             make_planner(cfg.planner)

@@ -6,6 +6,8 @@
   it under cProfile. ``--robots N`` (other than
   ``bench.robots``): the loop with a team of N on the grid backend and a scene sized for it
   (``bench_team``), as a ``robots_N`` record.
+- ``bench stages`` (``ncm_cli/experiments/bench_stages.py``): one call of frontier extraction,
+  the local planner, the mapper and scene loading / start placement, each against its target.
 
 Every result carries a ``host`` record (CPU, vector unit, cores, torch's kernel level): the same
 code has given figures a third apart here on different days, so a figure means little without it.

@@ -11,6 +11,9 @@ pairs every candidate episode with the baseline's, and reports per size bin:
 - ``tail``: mean steps after 95 % coverage (``steps - steps_to_95``), where the learned planner
   has lost most of its steps;
 - ``complete``: episodes ending with the map complete;
+- ``stall_max``: the longest stall of any episode (``longest_stall_steps``: steps gaining less than
+  0.1 point of coverage), and ``goal_switches``: robots per plan whose unreached goal moved, so
+  that a livelock shows even where a mean of steps hides it (None for runs made before them);
 
 and the same over all paired episodes (``all``: its ratio is of the overall means, so large
 maps weigh more, as in a table of mean steps over a map set).
@@ -32,7 +35,8 @@ import numpy as np
 
 from ncm_cli.errors import NcmError
 from ncm_cli.experiments import runio
-from ncm_cli.experiments.evaluate import bin_sort_key
+from ncm_cli.experiments.evaluate import mean_goal_switches, stall_max
+from ncm_cli.experiments.keys import bin_sort_key
 
 BOOTSTRAP_SAMPLES = 2000
 _BOOTSTRAP_SEED = 20221201
@@ -136,6 +140,7 @@ def _compare_one(label: str, rows: list[dict], base: dict[tuple, dict]) -> dict:
             "baseline_tail": _tail(ref),
             "complete": sum(r["done_reason"] == "complete" for r in cand),
             "baseline_complete": sum(r["done_reason"] == "complete" for r in ref),
+            **_stall_fields(cand, ref),
         })
     score = float(np.mean([r["ratio"] for r in by_bin])) if by_bin else None
     every = [p for b in bins for p in pairs[b]]
@@ -148,6 +153,7 @@ def _compare_one(label: str, rows: list[dict], base: dict[tuple, dict]) -> dict:
             "coverage_gap_pt": 100.0 * (_mean(cand, "coverage") - _mean(ref, "coverage")),
             "complete": sum(r["done_reason"] == "complete" for r in cand),
             "baseline_complete": sum(r["done_reason"] == "complete" for r in ref),
+            **_stall_fields(cand, ref),
         }
     return {
         "candidate": label,
@@ -162,6 +168,16 @@ def _compare_one(label: str, rows: list[dict], base: dict[tuple, dict]) -> dict:
 
 def _mean(rows: list[dict], column: str) -> float:
     return float(np.mean([float(r[column]) for r in rows]))
+
+
+def _stall_fields(cand: list[dict], ref: list[dict]) -> dict:
+    return {"stall_max": stall_max(cand), "baseline_stall_max": stall_max(ref),
+            "goal_switches": mean_goal_switches(cand), "baseline_goal_switches": mean_goal_switches(ref)}
+
+
+def _pair_text(mine, theirs, fmt: str) -> str:
+    """``mine / theirs``, a blank for a figure the run does not have."""
+    return " / ".join("" if v is None else format(v, fmt) for v in (mine, theirs))
 
 
 def _tail(rows: list[dict]) -> float | None:
@@ -209,21 +225,25 @@ def compare_markdown(result: dict) -> str:
         score = f"{c['score']:.3f}{se}" if c["score"] is not None else "n/a"
         lines += [f"**{c['candidate']}** vs {result['baseline']}: score {score} "
                   f"({c['paired']} paired episodes, {c['unpaired']} without a baseline episode)", ""]
-        lines += ["| size bin | episodes | steps | baseline steps | ratio | coverage % | gap pt | tail after 95 % | baseline tail | complete |",
-                  "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+        lines += ["| size bin | episodes | steps | baseline steps | ratio | coverage % | gap pt | tail after 95 % | baseline tail "
+                  "| complete | longest stall / baseline's | goal switches per plan / baseline's |",
+                  "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
         for r in c["bins"]:
             tail = "" if r["tail"] is None else f"{r['tail']:.0f}"
             btail = "" if r["baseline_tail"] is None else f"{r['baseline_tail']:.0f}"
             lines.append(
                 f"| {r['size_bin']} | {r['episodes']} | {r['steps']:.1f} | {r['baseline_steps']:.1f} | {r['ratio']:.3f} "
                 f"| {r['coverage_pct']:.2f} | {r['coverage_gap_pt']:+.2f} | {tail} | {btail} "
-                f"| {r['complete']}/{r['episodes']} |"
+                f"| {r['complete']}/{r['episodes']} | {_pair_text(r['stall_max'], r['baseline_stall_max'], 'd')} "
+                f"| {_pair_text(r['goal_switches'], r['baseline_goal_switches'], '.2f')} |"
             )
         a = c["all"]
         if a is not None:
             lines.append(
                 f"| **all** | {a['episodes']} | {a['steps']:.1f} | {a['baseline_steps']:.1f} | {a['ratio']:.3f} "
-                f"| {a['coverage_pct']:.2f} | {a['coverage_gap_pt']:+.2f} | | | {a['complete']}/{a['episodes']} |"
+                f"| {a['coverage_pct']:.2f} | {a['coverage_gap_pt']:+.2f} | | | {a['complete']}/{a['episodes']} "
+                f"| {_pair_text(a['stall_max'], a['baseline_stall_max'], 'd')} "
+                f"| {_pair_text(a['goal_switches'], a['baseline_goal_switches'], '.2f')} |"
             )
         lines.append("")
     if result.get("differences"):

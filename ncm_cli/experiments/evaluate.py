@@ -21,26 +21,18 @@ from ncm_cli.config import to_yaml
 from ncm_cli.errors import NcmError, RunAborted
 from ncm_cli.experiments import executors, runio
 from ncm_cli.experiments.host import environment_line, host_label
+from ncm_cli.experiments.keys import bin_sort_key, job_key
 from ncm_cli.planners.registry import planner_label
 
 EPISODE_COLUMNS = [
     "scene", "area_m2", "size_bin", "planner", "robots", "seed", "sim", "steps", "coverage", "done_reason",
     "plan_ms_mean", "plan_ms_p95", "path_length_m", "collisions", "wall_s",
-    "steps_to_90", "steps_to_95", "overlap_ratio", "explored_m2", "plans", "scene_spec", "host",
+    "steps_to_90", "steps_to_95", "overlap_ratio", "explored_m2", "plans", "longest_stall_steps", "goal_switches",
+    "scene_spec", "host",
 ]
-BIN_ORDER = ["small", "middle", "large", "mp3d-small", "mp3d-middle", "mp3d-large"]
-
-
-def bin_sort_key(size_bin: str) -> tuple:
-    """The paper's bin order, then any other bin by name (tables, figures and comparisons)."""
-    return (BIN_ORDER.index(size_bin) if size_bin in BIN_ORDER else len(BIN_ORDER), size_bin)
 CURVES_DIR = "curves"  # <run dir>/curves/<scene>_<planner>_s<seed>.npy: coverage (0-1) after each step
 CURVE_KEY = "coverage_curve"  # the per-step curve travels from a worker beside its row, not in episodes.csv
 LOG_KEY = "episode_log"  # (path under the run dir, bytes) of the MCAP log, from a worker that cannot write the run dir
-
-
-def job_key(row: dict) -> tuple[str, str, int]:
-    return str(row["scene_spec"]), str(row["planner"]), int(row["seed"])
 
 
 def _episode_job(cfg_container: dict, scene_spec: str, seed: int, run_dir: str | None, local_files: bool = True) -> dict:
@@ -260,6 +252,17 @@ def _progress(console: Console) -> Progress:
     )
 
 
+def stall_max(rows: list[dict]) -> int | None:
+    """The longest ``longest_stall_steps`` of the rows; None if any row predates the column."""
+    values = [r.get("longest_stall_steps") for r in rows]
+    return None if not values or any(v in (None, "") for v in values) else int(max(int(float(v)) for v in values))
+
+
+def mean_goal_switches(rows: list[dict]) -> float | None:
+    values = [r.get("goal_switches") for r in rows]
+    return None if not values or any(v in (None, "") for v in values) else float(np.mean([float(v) for v in values]))
+
+
 def group_means(rows: list[dict], key) -> dict:
     """``key(row)`` -> mean coverage %, mean steps, complete count and mean plan ms of its rows."""
     groups: dict = defaultdict(list)
@@ -272,6 +275,8 @@ def group_means(rows: list[dict], key) -> dict:
             "steps": float(np.mean([float(r["steps"]) for r in items])),
             "complete": int(sum(r["done_reason"] == "complete" for r in items)),
             "plan_ms": float(np.mean([float(r["plan_ms_mean"]) for r in items])),
+            "stall_max": stall_max(items),
+            "goal_switches": mean_goal_switches(items),
         }
         for k, items in groups.items()
     }
@@ -327,47 +332,62 @@ def summary_markdown(summary: dict, run_dir: Path | None = None, figures: list |
             lines += [f"The coverage figure leaves out {without} episode(s) run before coverage curves "
                       f"were stored ({CURVES_DIR}/); the tables include them.", ""]
     lines += [
-        "| size bin | planner | episodes | complete | coverage % | steps | change vs best other | plan ms |",
-        "|---|---|---:|---:|---:|---:|---:|---:|",
+        "| size bin | planner | episodes | complete | coverage % | steps | change vs best other | plan ms "
+        "| longest stall | goal switches per plan |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in summary["rows"]:
         change = "" if r["steps_change_pct_vs_best_other"] is None else f"{r['steps_change_pct_vs_best_other']:+.1f}%"
         lines.append(
             f"| {r['size_bin']} | {r['planner']} | {r['episodes']} | {r['complete']} | {r['coverage_pct']:.1f} "
-            f"| {r['steps']:.1f} | {change} | {r['plan_ms']:.1f} |"
+            f"| {r['steps']:.1f} | {change} | {r['plan_ms']:.1f} | {_stall_text(r)} |"
         )
     if summary.get("overall"):
         lines += ["", "Over all scenes of the run (mean over every episode, so larger scenes weigh more):", "",
-                  "| planner | episodes | complete | coverage % | steps | change vs best other | plan ms |",
-                  "|---|---:|---:|---:|---:|---:|---:|"]
+                  "| planner | episodes | complete | coverage % | steps | change vs best other | plan ms "
+                  "| longest stall | goal switches per plan |",
+                  "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
         for r in summary["overall"]:
             change = "" if r["steps_change_pct_vs_best_other"] is None else f"{r['steps_change_pct_vs_best_other']:+.1f}%"
             lines.append(f"| {r['planner']} | {r['episodes']} | {r['complete']} | {r['coverage_pct']:.1f} "
-                         f"| {r['steps']:.1f} | {change} | {r['plan_ms']:.1f} |")
+                         f"| {r['steps']:.1f} | {change} | {r['plan_ms']:.1f} | {_stall_text(r)} |")
     lines += [
         "",
         "Per scene:",
         "",
-        "| scene | size bin | planner | episodes | complete | coverage % | steps |",
-        "|---|---|---|---:|---:|---:|---:|",
+        "| scene | size bin | planner | episodes | complete | coverage % | steps | longest stall | goal switches per plan |",
+        "|---|---|---|---:|---:|---:|---:|---:|---:|",
     ]
     for r in summary.get("scenes", []):
         lines.append(
             f"| {r['scene']} | {r['size_bin']} | {r['planner']} | {r['episodes']} | {r['complete']} "
-            f"| {r['coverage_pct']:.1f} | {r['steps']:.1f} |"
+            f"| {r['coverage_pct']:.1f} | {r['steps']:.1f} | {_stall_text(r)} |"
         )
     return "\n".join(lines) + "\n"
 
 
+def _stall_cells(entry: dict) -> tuple[str, str]:
+    """The longest stall (steps, the most of any episode) and the mean goal switches per plan;
+    blanks for episodes run before the columns existed."""
+    stall = "" if entry.get("stall_max") is None else str(entry["stall_max"])
+    switches = "" if entry.get("goal_switches") is None else f"{entry['goal_switches']:.2f}"
+    return stall, switches
+
+
+def _stall_text(entry: dict) -> str:
+    return " | ".join(_stall_cells(entry))
+
+
 def summary_table(summary: dict, title: str = "ncm eval: mean over episodes") -> Table:
     table = Table(title=title)
-    for column in ("size bin", "planner", "episodes", "complete", "coverage %", "steps", "vs best other", "plan ms"):
+    for column in ("size bin", "planner", "episodes", "complete", "coverage %", "steps", "vs best other", "plan ms",
+                   "longest stall", "switches"):
         table.add_column(column, justify="left" if column in ("size bin", "planner") else "right")
     for r in summary["rows"]:
         change = "" if r["steps_change_pct_vs_best_other"] is None else f"{r['steps_change_pct_vs_best_other']:+.1f}%"
         table.add_row(
             r["size_bin"], r["planner"], str(r["episodes"]), str(r["complete"]), f"{r['coverage_pct']:.1f}",
-            f"{r['steps']:.1f}", change, f"{r['plan_ms']:.1f}",
+            f"{r['steps']:.1f}", change, f"{r['plan_ms']:.1f}", *_stall_cells(r),
         )
     return table
 

@@ -21,6 +21,7 @@ from typing import Callable
 import numpy as np
 
 from ncm_cli.experiments import runio
+from ncm_cli.experiments.keys import bin_sort_key, job_key
 
 COVERAGE_FIGURE = "coverage_vs_steps.png"
 STEPS_FIGURE = "steps_per_bin.png"
@@ -147,8 +148,6 @@ def _setup_words(rows: list[dict]) -> str:
 
 
 def _bin_order(bins) -> list[str]:
-    from ncm_cli.experiments.evaluate import bin_sort_key
-
     return sorted(set(bins), key=bin_sort_key)
 
 
@@ -169,8 +168,6 @@ def coverage_figure(rows: list[dict], curves: dict, path: Path, settings: PlotSe
     """One panel per size bin: per planner the mean coverage against steps with its spread.
     ``curves``: job key (scene_spec, planner, seed) -> per-step coverage (0-1); rows without one
     (episodes run before curves were stored) are left out, and the figure says how many."""
-    from ncm_cli.experiments.evaluate import job_key
-
     by_bin: dict = defaultdict(lambda: defaultdict(list))
     areas: dict = defaultdict(dict)
     missing = 0
@@ -469,31 +466,3 @@ def _run_teacher(run_dir: Path) -> str:
         return str(stored["train"]["warmstart"] or "teacher")
     except (OSError, KeyError, TypeError, yaml.YAMLError):
         return "teacher"
-
-
-def replot(run_dir: Path, cfg=None, console=None) -> list[Path]:
-    """Draw a run's figures again from its files: ``metrics.csv`` (a training run) gives
-    ``training_curve.png``, ``warmstart.csv`` (its warm start) ``warmstart_curve.png``,
-    ``episodes.csv`` (an eval run) the coverage and per-bin figures. For runs from before a
-    figure existed, or after changing ``plots.*`` settings."""
-    from ncm_cli.errors import NcmError
-    from ncm_cli.experiments import runio
-
-    run_dir = Path(run_dir)
-    sources = {"metrics.csv": "updates", "warmstart.csv": "warm-start iteration", "episodes.csv": "episodes"}
-    present = {name: runio.read_csv(run_dir / name) for name in sources if (run_dir / name).is_file()}
-    if not present:
-        raise NcmError(f"{run_dir} holds no metrics.csv or warmstart.csv (ncm train) and no episodes.csv (ncm eval)")
-    if not any(present.values()):  # a run stopped before its first row: say which file is empty
-        name = next(iter(present))
-        raise NcmError(f"{run_dir / name} holds no {sources[name]} yet: nothing to draw")
-    drawn: list[Path] = []
-    if present.get("metrics.csv"):
-        drawn += training_curve(run_dir, present["metrics.csv"], cfg, console)
-    if present.get("warmstart.csv"):
-        drawn += warmstart_curve(run_dir, present["warmstart.csv"], cfg, console)
-    if present.get("episodes.csv"):
-        from ncm_cli.experiments.evaluate import write_figures
-
-        drawn += [path for _, path in write_figures(run_dir, present["episodes.csv"], cfg, console)]
-    return drawn

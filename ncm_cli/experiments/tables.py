@@ -26,7 +26,7 @@ import numpy as np
 
 from ncm_cli.errors import NcmError
 from ncm_cli.experiments.compare import load_runs
-from ncm_cli.experiments.evaluate import bin_sort_key
+from ncm_cli.experiments.keys import bin_sort_key
 
 # The paper's row order and names; other planners (ncm-<variant>, users' planners) follow by label.
 PAPER_NAMES = {

@@ -10,6 +10,8 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
+from ncm_cli.episode.loop import EPISODE_METRIC_DEFAULTS
+from ncm_cli.episode.metrics import longest_stall
 from ncm_cli.errors import NcmError
 from ncm_cli.logs.reader import EpisodeLog, read_log
 
@@ -72,6 +74,28 @@ def end_explanation(log: EpisodeLog) -> str:
     return f"{reason} with {nodes} frontier node(s) left"
 
 
+def stall_numbers(log: EpisodeLog) -> tuple[str | None, str | None]:
+    """The episode's longest stall and its goal switches per plan, as text: from the end
+    message's result row; for a log written before those columns (or without an end), the stall
+    from the logged coverage messages, said so, and no switches."""
+    result = (log.end or {}).get("result") or {}
+    config = (log.episode or {}).get("config", {})
+    gain_pt = float(config.get("episode", {}).get("stall_gain_pt", EPISODE_METRIC_DEFAULTS["stall_gain_pt"]))
+    unit = f"steps gaining < {gain_pt:g} point of coverage"
+    if "longest_stall_steps" in result:
+        stall = f"{int(result['longest_stall_steps'])} {unit}"
+    elif log.metrics:
+        steps = [int(m["step"]) for m in log.metrics]
+        curve = [float(m["coverage"]) for m in log.metrics]
+        stall = f"{longest_stall(np.asarray(curve), gain_pt / 100.0, np.asarray(steps))} {unit} (from the logged coverage)"
+    else:
+        stall = None
+    switches = None
+    if "goal_switches" in result:
+        switches = f"{float(result['goal_switches']):.2f} robots per plan moved off a goal they had not reached"
+    return stall, switches
+
+
 def summary_table(log: EpisodeLog) -> Table:
     table = Table.grid(padding=(0, 2))
     table.add_column(style="bold")
@@ -98,6 +122,11 @@ def summary_table(log: EpisodeLog) -> Table:
     if curve:
         table.add_row("coverage/steps", f"[cyan]{sparkline(curve)}[/] 0..{steps}")
     table.add_row("why it ended", end_explanation(log))
+    stall, switches = stall_numbers(log)
+    if stall is not None:
+        table.add_row("longest stall", stall)
+    if switches is not None:
+        table.add_row("goal switches", switches)
     if log.end is not None:
         left = log.end.get("frontiers_left", {})
         nodes_xy = left.get("nodes_xy") or []

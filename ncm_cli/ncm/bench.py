@@ -14,7 +14,8 @@ processes on the CPU):
 - ``coscan``: the same fresh oracle + CoScan's ``plan()``, for comparison;
 - ``ans_cen`` / ``ans_decen``: the paper's learned baselines' whole ``plan()`` (input planes, the
   CNN, the goal projection; ANS-DeCen on one copy of the map per robot), which needs no geodesic
-  field (``ncm_cli/ans/bench.py``).
+  field. This module knows no ANS: ``ncm bench plan`` hands ``bench_plan`` those rows as ``extra``
+  (``ncm_cli.ans.bench.ans_timers``), timed in turn with the others.
 
 ``plan_ms`` is wall time, ``plan_cpu_ms`` this process's CPU time (what the wall time would be
 on cores nobody else uses).
@@ -30,6 +31,7 @@ from __future__ import annotations
 
 import copy
 import time
+from collections.abc import Callable
 from dataclasses import replace
 
 import numpy as np
@@ -45,6 +47,12 @@ from ncm_cli.ncm.model import Actor, Arch
 from ncm_cli.ncm.planner import NeuralCoMappingPlanner, new_model_arch
 from ncm_cli.planners.base import PlanningContext
 from ncm_cli.types import Assignment, FrontierSet, OccupancyMap
+
+# Planners timed beside NeuralCoMapping's and CoScan's (``bench_plan``'s ``extra``; the command
+# gives ``ncm_cli.ans.bench.ans_timers``). Called once with the config and the team size, before any
+# timing, it returns a function that, on each snapshot's context, prepares and warms up its planners
+# and returns kind -> one whole decision on that context.
+ExtraRows = Callable[[DictConfig, int], Callable[[PlanningContext], dict[str, Callable[[], object]]]]
 
 
 def bench_snapshot(cfg: DictConfig, spec: str, n_robots: int, n_frontiers: int, cycles: int, seed: int,
@@ -206,11 +214,9 @@ def bench_planner(pcfg: DictConfig, arch: Arch | None = None) -> NeuralCoMapping
 
 
 def time_case(cfg: DictConfig, planner: NeuralCoMappingPlanner, coscan, snapshot, repeats: int, seed: int,
-              ans: dict | None = None) -> dict:
+              extra: Callable[[PlanningContext], dict[str, Callable[[], object]]] | None = None) -> dict:
     """{"plan_ms", "plan_cpu_ms", "snapshot"} of the figures on one snapshot, run in turn
-    (``ans``: ANS planners by name, ``ncm_cli.ans.bench.ans_planners``, timed beside them)."""
-    from ncm_cli.ans.bench import ans_context, ans_plan, warm_up
-
+    (``extra``: what an ``ExtraRows`` returned, whose rows are timed beside them)."""
     occ, frontiers, robots, history = snapshot
     settings = GeodesicSettings.from_cfg(cfg.geodesic)
 
@@ -228,10 +234,9 @@ def time_case(cfg: DictConfig, planner: NeuralCoMappingPlanner, coscan, snapshot
         "ncm_total": lambda r: ncm_plan(snapshot_context(occ, frontiers, robots, settings, seed + r)),
         "coscan": lambda r: _coscan_plan(coscan, snapshot_context(occ, frontiers, robots, settings, seed + r)),
     }
-    if ans:
-        ans_ctx = ans_context(snapshot_context(occ, frontiers, robots, settings, seed))
-        warm_up(ans, ans_ctx)
-        runs.update({kind: (lambda r, p=p: ans_plan(p, ans_ctx)) for kind, p in ans.items()})
+    if extra is not None:
+        rows = extra(snapshot_context(occ, frontiers, robots, settings, seed))
+        runs.update({kind: (lambda r, fn=fn: fn()) for kind, fn in rows.items()})
     wall: dict[str, list[float]] = {k: [] for k in runs}
     cpu: dict[str, list[float]] = {k: [] for k in runs}
     for r in range(max(1, repeats)):
@@ -259,10 +264,10 @@ def time_case(cfg: DictConfig, planner: NeuralCoMappingPlanner, coscan, snapshot
     }
 
 
-def bench_plan(cfg: DictConfig) -> dict:
-    """{"plan_ms": {"ncm_network", "ncm_total", "coscan", "ans_cen", "ans_decen"}, "plan_cpu_ms": {...},
-    "snapshot": {...}, "large_map": the same records on the large snapshot (when ``large_map.scene`` is set)}."""
-    from ncm_cli.ans.bench import ans_planners
+def bench_plan(cfg: DictConfig, extra: ExtraRows | None = None) -> dict:
+    """{"plan_ms": {"ncm_network", "ncm_total", "coscan", + ``extra``'s kinds}, "plan_cpu_ms": {...},
+    "snapshot": {...}, "large_map": the same records on the large snapshot (when ``large_map.scene`` is set)}.
+    ``ncm bench plan`` passes ``extra=ncm_cli.ans.bench.ans_timers`` ("ans_cen", "ans_decen")."""
     from ncm_cli.config import compose
     from ncm_cli.planners import make_planner
 
@@ -280,15 +285,15 @@ def bench_plan(cfg: DictConfig) -> dict:
         cfg, str(bench.scene), int(bench.robots), int(bench.frontiers), int(bench.history_cycles), seed,
         float(bench.explore_radius_m),
     )
-    ans = ans_planners(cfg, int(bench.robots))
-    out = time_case(cfg, planner, coscan, snapshot, repeats[0], seed, ans)
+    rows = extra(cfg, int(bench.robots)) if extra is not None else None
+    out = time_case(cfg, planner, coscan, snapshot, repeats[0], seed, rows)
     out["snapshot"] = {"scene": str(bench.scene), **out["snapshot"], "torch_threads": torch.get_num_threads()}
     if large is not None:
         snapshot = grown_snapshot(
             cfg, str(large.scene), int(bench.robots), int(large.frontiers), float(large.explored_frac),
             int(large.history_cycles), seed, float(bench.explore_radius_m),
         )
-        out["large_map"] = time_case(cfg, planner, coscan, snapshot, repeats[1], seed, ans)
+        out["large_map"] = time_case(cfg, planner, coscan, snapshot, repeats[1], seed, rows)
         out["large_map"]["snapshot"] = {"scene": str(large.scene), **out["large_map"]["snapshot"]}
     return out
 
@@ -298,11 +303,11 @@ def _coscan_plan(coscan, ctx):
     return coscan.plan(ctx)
 
 
-def bench_plan_cli(cfg: DictConfig, as_json: bool) -> dict:
-    """``ncm bench plan [--json]``: the figures as a table (or one JSON line)."""
+def bench_plan_cli(cfg: DictConfig, as_json: bool, extra: ExtraRows | None = None) -> dict:
+    """``ncm bench plan [--json]``: the figures as a table (or one JSON line); ``extra`` as in ``bench_plan``."""
     from ncm_cli.experiments.bench import _emit
 
-    result = bench_plan(cfg)
+    result = bench_plan(cfg, extra)
     snap = result["snapshot"]
     shown = dict(result)
     if not as_json and "large_map" in shown:  # the table has one level of groups

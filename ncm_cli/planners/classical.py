@@ -15,6 +15,7 @@ from omegaconf import DictConfig
 from ncm_cli.errors import NcmError
 from ncm_cli.geodesic import GeodesicOracle
 from ncm_cli.planners.base import GlobalPlanner, PlanningContext, ReplanEvents
+from ncm_cli.planners.goal_hold import HoldSettings, keep_bonus
 from ncm_cli.types import Assignment
 
 # OR-Tools wants integer arc costs: solver costs are centimetres.
@@ -22,12 +23,14 @@ SOLVER_UNITS_PER_M = 100.0
 
 
 class ClassicalPlanner(GlobalPlanner):
-    """A planner that turns a ``PlanningContext`` into goals and, if configured
-    (``replan_on_events``), asks for an early replan on the CoScan events."""
+    """A planner that turns a ``PlanningContext`` into goals, keeps the previous order of goals
+    on near-ties (``hold_goals``, ``goal_hold.py``) and, if configured (``replan_on_events``),
+    asks for an early replan on the CoScan events."""
 
     def __init__(self, cfg: DictConfig):
         super().__init__(cfg)
         self.replan_on_events = bool(cfg.get("replan_on_events", False))
+        self.hold = HoldSettings.from_cfg(cfg)
         self._has_goal: np.ndarray | None = None
 
     def reset(self, n_robots: int) -> None:
@@ -47,6 +50,12 @@ class ClassicalPlanner(GlobalPlanner):
     def assign(self, ctx: PlanningContext) -> np.ndarray:
         """(N,) node index per robot, -1 for none; called only with at least one node."""
         raise NotImplementedError
+
+    def node_costs(self, ctx: PlanningContext) -> np.ndarray:
+        """The (N, M) robot-to-node metres that ``assign`` optimises over, each robot's previous
+        goal made cheaper by the near-tie margin (``hold_goals``; ``goal_hold.keep_bonus``)."""
+        cost = robot_node_costs(ctx)
+        return cost if self.hold is None else keep_bonus(ctx, cost, self.hold)
 
     def needs_replan(self, events: ReplanEvents) -> bool:
         # The authors' CoScan trigger: a robot reached (or gave up on) its goal, a goal is no

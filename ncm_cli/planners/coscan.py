@@ -25,6 +25,7 @@ from scipy.optimize import linear_sum_assignment
 from ncm_cli.errors import NcmError
 from ncm_cli.geodesic import GeodesicOracle
 from ncm_cli.planners.base import PlanningContext
+from ncm_cli.planners.goal_hold import hold_on_near_tie
 from ncm_cli.planners.classical import (
     ClassicalPlanner,
     check_solver_names,
@@ -32,7 +33,6 @@ from ncm_cli.planners.classical import (
     fill_unassigned,
     greedy_assign,
     pool_nodes,
-    robot_node_costs,
     solve_open_routes,
     validate_choice,
 )
@@ -129,14 +129,16 @@ class CoScanPlanner(ClassicalPlanner):
         # clusters, and with them the robots' goals, jump about.
         self.warm_start = bool(cfg.warm_start)
         self._previous_centre_cells = np.zeros((0, 2), dtype=np.int64)
+        self._previous_clusters = np.zeros(0, dtype=np.int64)
 
     def reset(self, n_robots: int) -> None:
         super().reset(n_robots)
         self._previous_centre_cells = np.zeros((0, 2), dtype=np.int64)
+        self._previous_clusters = np.zeros(0, dtype=np.int64)
 
     def assign(self, ctx: PlanningContext) -> np.ndarray:
         nodes, sizes = ctx.frontiers.nodes, ctx.frontiers.node_sizes
-        cost = robot_node_costs(ctx)
+        cost = self.node_costs(ctx)
         n, m = cost.shape
         idx = np.full(n, -1, dtype=np.int64)
         self.last_labels = np.full(m, -1, dtype=np.int64)
@@ -145,18 +147,22 @@ class CoScanPlanner(ClassicalPlanner):
         robots = np.flatnonzero(np.isfinite(cost).any(axis=1))
         if len(candidates) == 0:
             self.last_centres = np.zeros(0, dtype=np.int64)
+            self._previous_clusters = self.last_clusters.copy()
             return idx
         k = min(len(robots), len(candidates))
         oracle = coarser_oracle(ctx, self.cluster_downsample)
+        init_cells = self._previous_centre_cells if self.warm_start else None
         labels, centres = geodesic_kmeans(
-            oracle, nodes[candidates], sizes[candidates], k, self.iterations, ctx.rng,
-            init_cells=self._previous_centre_cells if self.warm_start else None,
+            oracle, nodes[candidates], sizes[candidates], k, self.iterations, ctx.rng, init_cells=init_cells,
         )
         self.last_labels[candidates] = labels
         self.last_centres = candidates[centres]
         self._previous_centre_cells = nodes[self.last_centres]
 
         self.last_clusters = clusters_to_robots(cost[np.ix_(robots, candidates[centres])], robots, n)
+        if self.hold is not None and init_cells is not None:
+            self.last_clusters = self._hold_clusters(ctx, cost[:, candidates[centres]], min(len(init_cells), k))
+        self._previous_clusters = self.last_clusters.copy()
 
         taken = np.zeros(m, dtype=bool)
         for c in range(k):
@@ -173,6 +179,18 @@ class CoScanPlanner(ClassicalPlanner):
             idx[team] = picks
             taken[picks[picks >= 0]] = True
         return fill_unassigned(cost, idx)
+
+    def _hold_clusters(self, ctx: PlanningContext, robot_centre: np.ndarray, seeded: int) -> np.ndarray:
+        """The cluster of each robot, keeping the previous plan's on a near-tie of the
+        robot-to-centre Hungarian: with warm-started k-means, cluster c of this plan grew from
+        centre c of the last one (the first ``seeded`` of them), so "the same cluster" is the same
+        index. This is where CoScan's swaps start: two robots, two clusters, one total either way."""
+        previous = self._previous_clusters
+        if len(previous) != len(self.last_clusters) or seeded == 0:
+            return self.last_clusters
+        live = (previous >= 0) & (previous < seeded) & ~np.asarray(ctx.goal_reached, bool)
+        keeps = live[:, None] & (np.arange(robot_centre.shape[1])[None, :] == previous[:, None])
+        return hold_on_near_tie(robot_centre, self.last_clusters, keeps, self.hold)
 
     def _tsp_first(self, oracle, robot_cost, members, nodes, sizes) -> int:
         reach = members[np.isfinite(robot_cost[members])]

@@ -28,7 +28,7 @@ from omegaconf import DictConfig
 from ncm_cli.errors import NcmError
 from ncm_cli.geodesic import GeodesicOracle, GeodesicSettings
 from ncm_cli.planners.base import PlanningContext
-from ncm_cli.planners.classical import fill_unassigned, greedy_assign, robot_node_costs
+from ncm_cli.planners.classical import fill_unassigned, greedy_assign
 from ncm_cli.planners.coscan import CoScanPlanner, clusters_to_robots, geodesic_kmeans
 from ncm_cli.types import OccupancyMap
 
@@ -79,7 +79,7 @@ class CoScanOraclePlanner(CoScanPlanner):
         if ctx.truth is None:
             raise NcmError("planner=coscan_oracle needs the ground truth (PlanningContext.truth); "
                            "this loop passed none")
-        cost = robot_node_costs(ctx)
+        cost = self.node_costs(ctx)
         n, m = cost.shape
         candidates = np.flatnonzero(np.isfinite(cost).any(axis=0))
         robots = np.flatnonzero(np.isfinite(cost).any(axis=1))

@@ -6,11 +6,11 @@ from __future__ import annotations
 import numpy as np
 
 from ncm_cli.planners.base import PlanningContext
-from ncm_cli.planners.classical import ClassicalPlanner, greedy_assign, robot_node_costs
+from ncm_cli.planners.classical import ClassicalPlanner, greedy_assign
 
 
 class GreedyPlanner(ClassicalPlanner):
     name = "greedy"
 
     def assign(self, ctx: PlanningContext) -> np.ndarray:
-        return greedy_assign(robot_node_costs(ctx))
+        return greedy_assign(self.node_costs(ctx))

@@ -20,7 +20,6 @@ from ncm_cli.planners.classical import (
     coarser_oracle,
     fill_unassigned,
     pool_nodes,
-    robot_node_costs,
     solve_open_routes,
     validate_choice,
 )
@@ -43,7 +42,7 @@ class MTSPPlanner(ClassicalPlanner):
 
     def assign(self, ctx: PlanningContext) -> np.ndarray:
         nodes, sizes = ctx.frontiers.nodes, ctx.frontiers.node_sizes
-        cost = robot_node_costs(ctx)
+        cost = self.node_costs(ctx)
         idx = np.full(len(cost), -1, dtype=np.int64)
         self.last_routes = [np.zeros(0, dtype=np.int64) for _ in range(len(cost))]
         candidates = np.flatnonzero(np.isfinite(cost).any(axis=0))

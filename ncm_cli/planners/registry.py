@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import importlib
 from importlib.metadata import entry_points
+from typing import Callable
 
 from omegaconf import DictConfig
 
@@ -25,24 +26,6 @@ from ncm_cli.planners.coscan_oracle import CoScanOraclePlanner
 from ncm_cli.planners.greedy import GreedyPlanner
 from ncm_cli.planners.mtsp import MTSPPlanner
 from ncm_cli.planners.voronoi import VoronoiPlanner
-
-
-def _ncm(cfg_planner: DictConfig) -> GlobalPlanner:  # imports torch only when the learned planner runs
-    from ncm_cli.ncm.planner import NeuralCoMappingPlanner
-
-    return NeuralCoMappingPlanner(cfg_planner)
-
-
-def _ans_cen(cfg_planner: DictConfig) -> GlobalPlanner:  # torch, as for _ncm
-    from ncm_cli.ans.planner import ANSCenPlanner
-
-    return ANSCenPlanner(cfg_planner)
-
-
-def _ans_decen(cfg_planner: DictConfig) -> GlobalPlanner:
-    from ncm_cli.ans.planner import ANSDeCenPlanner
-
-    return ANSDeCenPlanner(cfg_planner)
 
 
 ENTRY_POINT_GROUP = "ncm.planners"
@@ -93,17 +76,25 @@ def _custom(cfg_planner: DictConfig) -> GlobalPlanner:
 
 
 # Built-in planners; users' planners come in through planner=custom (above), not by editing this.
-PLANNERS: dict[str, type[GlobalPlanner]] = {
+# The learned planners are entries, "module:Class", imported when one is built: they need torch,
+# and their packages (ncm_cli/ncm/, ncm_cli/ans/) build on this one, which imports nothing of them.
+PLANNERS: dict[str, type[GlobalPlanner] | Callable[[DictConfig], GlobalPlanner] | str] = {
     "greedy": GreedyPlanner,
     "voronoi": VoronoiPlanner,
     "mtsp": MTSPPlanner,
     "coscan": CoScanPlanner,
     "coscan_oracle": CoScanOraclePlanner,
-    "ncm": _ncm,
-    "ans_cen": _ans_cen,
-    "ans_decen": _ans_decen,
+    "ncm": "ncm_cli.ncm.planner:NeuralCoMappingPlanner",
+    "ans_cen": "ncm_cli.ans.planner:ANSCenPlanner",
+    "ans_decen": "ncm_cli.ans.planner:ANSDeCenPlanner",
     "custom": _custom,
 }
+
+
+def _load_entry(entry: str) -> type[GlobalPlanner]:
+    """The class of a built-in ``module:Class`` entry (an import error is raised as it is)."""
+    module_name, _, attr = entry.partition(":")
+    return getattr(importlib.import_module(module_name), attr)
 
 
 def make_planner(cfg_planner: DictConfig) -> GlobalPlanner:
@@ -112,6 +103,8 @@ def make_planner(cfg_planner: DictConfig) -> GlobalPlanner:
     cls = PLANNERS.get(str(name)) if name is not None else None
     if cls is None:
         raise NcmError(f"unknown planner {name!r}; valid planners: {', '.join(sorted(PLANNERS))}")
+    if isinstance(cls, str):
+        cls = _load_entry(cls)
     return cls(cfg_planner)
 
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from ncm_cli.planners.base import PlanningContext
-from ncm_cli.planners.classical import ClassicalPlanner, fill_unassigned, robot_node_costs
+from ncm_cli.planners.classical import ClassicalPlanner, fill_unassigned
 
 
 def voronoi_regions(cost: np.ndarray) -> np.ndarray:
@@ -21,7 +21,7 @@ class VoronoiPlanner(ClassicalPlanner):
     name = "voronoi"
 
     def assign(self, ctx: PlanningContext) -> np.ndarray:
-        cost = robot_node_costs(ctx)
+        cost = self.node_costs(ctx)
         owner = voronoi_regions(cost)
         idx = np.full(len(cost), -1, dtype=np.int64)
         for i in range(len(cost)):

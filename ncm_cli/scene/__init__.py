@@ -7,12 +7,12 @@ floor-plan generator), a ROS map_server ``.yaml``, or a 3D mesh (``.obj``, ``.pl
 spatially-close start poses and :func:`ground_truth_open` the area coverage is measured against.
 """
 
-from ncm_cli.scene.bins import PAPER_BINS, scene_bin, size_bin
+from ncm_cli.scene.bins import PAPER_BINS, explorable_area_m2, scene_bin, size_bin
 from ncm_cli.scene.loader import load_scene
 from ncm_cli.scene.mesh import MESH_SUFFIXES, extrude_to_mesh
 from ncm_cli.scene.sets import resolve_scene_set
 from ncm_cli.scene.starts import ground_truth_open, sample_start_poses
-from ncm_cli.scene.stats import explorable_area_m2, render_preview, scene_stats
+from ncm_cli.scene.stats import render_preview, scene_stats
 
 __all__ = [
     "MESH_SUFFIXES",

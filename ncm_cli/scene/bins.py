@@ -1,8 +1,10 @@
-"""The paper's scene size bins (Tables 1-2): Gibson-like and Matterport3D-like, by free area."""
+"""The paper's scene size bins (Tables 1-2): Gibson-like and Matterport3D-like, by free area
+(``explorable_area_m2``: the free area a team can map)."""
 
 from __future__ import annotations
 
 from ncm_cli.errors import NcmError
+from ncm_cli.scene._common import main_component
 from ncm_cli.types import Scene
 
 # Upper free-area limits (m2) that define the paper's bins; the last bin of a family is open.
@@ -12,6 +14,11 @@ PAPER_BINS: dict[str, list[tuple[str, float]]] = {
     "gibson": [("small", 35.0), ("middle", 70.0), ("large", float("inf"))],
     "mp3d": [("mp3d-small", 100.0), ("mp3d-middle", 300.0), ("mp3d-large", float("inf"))],
 }
+
+
+def explorable_area_m2(scene: Scene) -> float:
+    """Free area of the largest 8-connected free region: what a team started there can map."""
+    return float(main_component(scene.free).sum()) * scene.geometry.resolution**2
 
 
 def size_bin(area_m2: float, family: str = "gibson") -> str:
@@ -40,6 +47,4 @@ def scene_bin(scene: Scene) -> str:
     scene the Gibson bin of its explorable (main connected) free area."""
     if scene.source.startswith("procedural:"):
         return scene.source.split(":")[1]
-    from ncm_cli.scene.stats import explorable_area_m2
-
     return size_bin(explorable_area_m2(scene), "gibson")

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from ncm_cli.errors import NcmError
-from ncm_cli.scene._common import main_component
+from ncm_cli.scene.bins import explorable_area_m2, scene_bin
 from ncm_cli.types import FREE, OUTSIDE, WALL, RobotSpec, Scene
 
 # Preview colours (RGB 0-1).
@@ -20,14 +20,7 @@ _PREVIEW_MAX_PX = 1600  # longest image side of a preview
 _LOW_OBSTACLE = 0.6  # obstacles below this fraction of the wall height are drawn as furniture
 
 
-def explorable_area_m2(scene: Scene) -> float:
-    """Free area of the largest 8-connected free region: what a team started there can map."""
-    return float(main_component(scene.free).sum()) * scene.geometry.resolution**2
-
-
 def scene_stats(scene: Scene) -> dict:
-    from ncm_cli.scene.bins import scene_bin
-
     res = scene.geometry.resolution
     width, height = scene.geometry.extent
     return {
@@ -107,8 +100,6 @@ def render_preview(
     )
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
-    from ncm_cli.scene.bins import scene_bin
-
     ax.set_title(f"{scene.name}: {explorable_area_m2(scene):.1f} m² free ({scene_bin(scene)}), "
                  f"{width:.1f} x {height:.1f} m", fontsize=10)
     longest = max(scene.occupancy.shape)

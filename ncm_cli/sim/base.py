@@ -25,7 +25,6 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 
 import numpy as np
-from omegaconf import DictConfig
 
 from ncm_cli.errors import NcmError
 from ncm_cli.types import FREE, Action, Observation, RobotSpec, Scene
@@ -70,23 +69,6 @@ class Simulator(ABC):
 
     def __exit__(self, *exc) -> None:
         self.close()
-
-
-def make_simulator(cfg: DictConfig) -> Simulator:
-    """The backend named by ``cfg.sim.name`` ("pybullet" or "grid"), for ``cfg.robot``."""
-    from ncm_cli.config import robot_spec
-
-    name = str(cfg.sim.name)
-    robot = robot_spec(cfg)
-    if name == "grid":
-        from ncm_cli.sim.grid import GridSimulator
-
-        return GridSimulator(robot, cfg.sim)
-    if name == "pybullet":
-        from ncm_cli.sim.pybullet_sim import PyBulletSimulator
-
-        return PyBulletSimulator(robot, cfg.sim)
-    raise NcmError(f"unknown simulator '{name}'; valid choices: grid, pybullet")
 
 
 # ---------------------------------------------------------------------------------------------

@@ -9,7 +9,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from ncm_cli.errors import NcmError
 from ncm_cli.scene import sample_start_poses
-from ncm_cli.sim.base import make_simulator
+from ncm_cli.sim.factory import make_simulator
 from ncm_cli.types import Action, Scene
 
 BACKENDS = ("grid", "pybullet")

@@ -27,7 +27,7 @@ from ncm_cli.geodesic import GeodesicSettings
 from ncm_cli.ncm.bench import bench_planner, bench_snapshot, median_ms, snapshot_context
 from ncm_cli.ncm.graph import build_graph, collate
 from ncm_cli.ncm.planner import new_model_arch
-from ncm_cli.train.ppo import chunks, graph_cost, padded_actions
+from ncm_cli.train.batching import chunks, graph_cost, padded_actions
 
 
 def bench_learn(cfg: DictConfig) -> dict:

@@ -48,8 +48,9 @@ from ncm_cli.ncm.model import Actor
 from ncm_cli.ncm.planner import NeuralCoMappingPlanner, hold_goal_order
 from ncm_cli.planners.base import GlobalPlanner, PlanningContext
 from ncm_cli.planners.classical import ClassicalPlanner
+from ncm_cli.train.batching import chunks, graph_cost, padded_actions
 from ncm_cli.train.critic import Critic
-from ncm_cli.train.ppo import chunks, cycle_discounts, graph_cost, padded_actions
+from ncm_cli.train.ppo import cycle_discounts
 
 WARMSTART_FILE = "warmstart.csv"
 WARMSTART_COLUMNS = [

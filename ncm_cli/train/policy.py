@@ -96,7 +96,7 @@ class NCMPolicy:
 
     def evaluate(self, records: list, device) -> tuple[torch.Tensor, torch.Tensor, None]:
         from ncm_cli.ncm.graph import collate
-        from ncm_cli.train.ppo import padded_actions
+        from ncm_cli.train.batching import padded_actions
 
         batch = collate([r.graph for r in records]).to(device)
         log_prob, entropy = self.actor.evaluate(batch, padded_actions([r.action for r in records]).to(device))
@@ -106,7 +106,7 @@ class NCMPolicy:
         raise RuntimeError("NeuralCoMapping's values come from the privileged critic")
 
     def cost(self, record) -> int:
-        from ncm_cli.train.ppo import graph_cost
+        from ncm_cli.train.batching import graph_cost
 
         return graph_cost(record.graph, self.actor.arch.heads, self.actor.arch.edge_hidden)
 
@@ -142,15 +142,3 @@ def policy_from_payload(payload: dict, path: Path, cfg: DictConfig) -> Policy:
     from ncm_cli.ans.policy import ANSPolicy
 
     return ANSPolicy.from_payload(payload, path, cfg)
-
-
-def policy_for_worker(payload: dict) -> Policy:
-    """A rollout worker's policy with ``payload``'s weights (bytes, see rollout.weights_as_bytes)."""
-    kind = payload.get("policy", "ncm")
-    if kind == "ncm":
-        from ncm_cli.train.rollout import actor_for
-
-        return NCMPolicy(actor_for(payload))
-    from ncm_cli.ans.policy import ANSPolicy
-
-    return ANSPolicy.for_worker(payload)

@@ -29,7 +29,7 @@ from omegaconf import DictConfig
 
 from ncm_cli import stop
 from ncm_cli.errors import NcmError
-from ncm_cli.ncm.graph import GraphInput
+from ncm_cli.train.batching import chunks
 from ncm_cli.train.critic import Critic
 from ncm_cli.train.policy import as_policy
 from ncm_cli.train.rollout import EpisodeRollout
@@ -219,36 +219,6 @@ class RolloutBatch:
             returns=torch.from_numpy(adv + val).float(),
             weights=torch.from_numpy(decision_weights([ep.decisions for ep in episodes], weight_power)).float(),
         )
-
-
-def graph_cost(g: GraphInput, heads: int, edge_hidden: int) -> int:
-    """Roughly the largest activation count of one graph (frontier attention, edge MLPs)."""
-    nr, nf, nw, ng = g.sizes()
-    return nf * nf * heads + (nf * ng + nr * nf + nr * nw) * edge_hidden + 1
-
-
-def chunks(indices: np.ndarray, costs: np.ndarray, budget: int) -> list[np.ndarray]:
-    """Split ``indices`` into groups of similar cost whose padded size stays under ``budget``."""
-    order = indices[np.argsort(-costs[indices], kind="stable")]
-    out, current, top = [], [], 0
-    for i in order:
-        if current and top * (len(current) + 1) > budget:
-            out.append(np.array(current))
-            current = []
-        if not current:
-            top = int(costs[i])
-        current.append(int(i))
-    if current:
-        out.append(np.array(current))
-    return out
-
-
-def padded_actions(actions: list[np.ndarray]) -> torch.Tensor:
-    n = max(len(a) for a in actions)
-    out = np.full((len(actions), n), -1, dtype=np.int64)
-    for b, a in enumerate(actions):
-        out[b, : len(a)] = a
-    return torch.from_numpy(out)
 
 
 def ppo_losses(actor, critic: Critic | None, data: RolloutBatch, idx: np.ndarray, adv: torch.Tensor,

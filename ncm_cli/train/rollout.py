@@ -27,6 +27,7 @@ from omegaconf import OmegaConf
 from ncm_cli.episode import cycle_rewards
 from ncm_cli.ncm.model import Actor, Arch
 from ncm_cli.train.critic import critic_obs
+from ncm_cli.train.policy import NCMPolicy, Policy
 
 
 @dataclass
@@ -133,10 +134,18 @@ def actor_for(payload: dict) -> Actor:
     return actor
 
 
+def policy_for_worker(payload: dict) -> Policy:
+    """A rollout worker's policy with ``payload``'s weights (bytes, see ``weights_as_bytes``)."""
+    kind = payload.get("policy", "ncm")
+    if kind == "ncm":
+        return NCMPolicy(actor_for(payload))
+    from ncm_cli.ans.policy import ANSPolicy
+
+    return ANSPolicy.for_worker(payload)
+
+
 def rollout_episode(cfg_container: dict, actor_payload: dict, scene: str, seed: int) -> EpisodeRollout:
     """One whole episode with the sampling policy (runs in a worker process or in-process)."""
-    from ncm_cli.train.policy import policy_for_worker
-
     t0 = time.perf_counter()
     cfg = OmegaConf.create(cfg_container)
     tcfg = cfg.train

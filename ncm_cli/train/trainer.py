@@ -26,6 +26,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 
 from ncm_cli import stop
 from ncm_cli.config import compose, to_yaml
+from ncm_cli.config_schema import check_values
 from ncm_cli.episode import check_episode_config
 from ncm_cli.errors import NcmError, RunAborted
 from ncm_cli.experiments import plots, runio
@@ -476,9 +477,14 @@ def apply_resume_overrides(stored: DictConfig, plain: list[str]) -> DictConfig:
                     raise KeyError(key)
                 with open_dict(stored):
                     OmegaConf.update(stored, key, OmegaConf.select(defaults, key), force_add=True)
-        return OmegaConf.merge(stored, OmegaConf.from_dotlist(plain))
+        merged = OmegaConf.merge(stored, OmegaConf.from_dotlist(plain))
+        data = OmegaConf.to_container(merged, resolve=True)
     except Exception as exc:
         raise NcmError(f"resume: cannot apply overrides {' '.join(plain)!r} ({type(exc).__name__})") from None
+    # The values given, against their annotations in conf/ (the stored config as a whole may
+    # predate keys of today's conf/, so only these keys are checked).
+    check_values(data, [item.split("=", 1)[0] for item in plain])
+    return merged
 
 
 def train_cli(cfg: DictConfig | None, resume_dir: Path | None = None, overrides: list[str] | None = None) -> Path:
