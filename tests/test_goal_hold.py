@@ -153,12 +153,11 @@ def test_bad_replanning_and_metric_keys_are_one_line_errors(override, key):
         check_episode_config(compose([override]))
 
 
-@pytest.mark.slow
 def test_coscan_on_events_with_the_margin_ends_the_stall_that_the_timer_made():
     """A procedural scene (no ipa map) where the timer-driven CoScan of before swaps goals: its
     robots changed an unreached goal 0.137 times per plan and went 1,040 steps without 0.1 point of
     coverage. CoScan as configured now plans on its events and holds near-ties (0.062, 261 steps
-    on this host). About two minutes: two mp3d-large episodes."""
+    on this host). Two mp3d-large episodes, about 40 s."""
     from ncm_cli.episode import run_episode
 
     scene = "procedural:mp3d-large:1000"

@@ -12,6 +12,7 @@ from scipy import ndimage
 from ncm_cli.controller import Controller
 from ncm_cli.local_planner import OK, REACHED, UNREACHABLE, LocalPlanner
 from ncm_cli.types import Action, GridGeometry, OccupancyMap, RobotSpec
+from ncm_cli.experiments.bench_stages import rooms_map
 
 REPO = Path(__file__).resolve().parents[1]
 PLANNER = OmegaConf.load(REPO / "conf" / "planner" / "_common.yaml")
@@ -210,15 +211,7 @@ def test_local_planner_reuses_fields_while_driving_a_300x400_map():
     waypoint lies off the walls, and the robot never bumps."""
     rng = np.random.default_rng(1)
     h, w = 300, 400
-    walls = walled((h, w))
-    for r in range(60, h, 60):  # rooms: walls every 6 m with 1 m doors
-        walls[r, :] = True
-        for c in range(20, w, 80):
-            walls[r, c : c + 10] = False
-    for c in range(80, w, 80):
-        walls[:, c] = True
-        for r in range(25, h, 60):
-            walls[r : r + 10, c] = False
+    walls = rooms_map(h, w)  # rooms: walls every 6 m with 1 m doors (the setup of `ncm bench stages`)
     geom = GridGeometry((h, w), RES, (0.0, 0.0))
     free = np.argwhere(ndimage.distance_transform_edt(~walls) > 4)
     # The map is revealed around the robot as it goes (new walls appear on the paths).

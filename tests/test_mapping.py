@@ -8,42 +8,12 @@ from omegaconf import OmegaConf
 from scipy import ndimage
 
 from ncm_cli.mapping import Mapper
-from ncm_cli.types import CameraSpec, GridGeometry, Observation, RobotSpec
+from ncm_cli.types import GridGeometry, Observation, RobotSpec
+from ncm_cli.experiments.bench_stages import render_depth  # a 2.5D depth renderer written apart from the mapper
 
 REPO = __import__("pathlib").Path(__file__).resolve().parents[1]
 CFG = OmegaConf.load(REPO / "conf" / "mapping" / "default.yaml")
 ROBOT = RobotSpec()
-
-
-def render_depth(heights: np.ndarray, geom: GridGeometry, pose, cam: CameraSpec, step=0.01) -> np.ndarray:
-    """z-depth of a 2.5D world (``heights`` = obstacle top per cell, solid from the floor up).
-
-    Written independently of the mapper: march each column's planar ray in fine steps and take,
-    per image row, the first sample where the ray is below the obstacle top, or the floor.
-    """
-    f = cam.focal_px
-    right = (np.arange(cam.width) + 0.5 - cam.width / 2) / f
-    down = (np.arange(cam.height) + 0.5 - cam.height / 2) / f
-    t = np.arange(step, cam.far * np.sqrt(2.0) + step, step)  # planar distance along the ray
-    x0, y0, th = pose
-    depth = np.zeros((cam.height, cam.width), dtype=np.float32)
-    for c in range(cam.width):
-        bearing = th + np.arctan2(-right[c], 1.0)
-        xs, ys = x0 + t * np.cos(bearing), y0 + t * np.sin(bearing)
-        cells = geom.world_to_cell(np.stack([xs, ys], axis=1))
-        inside = geom.inside(cells)
-        top = np.full(len(t), np.inf)  # outside the grid: solid
-        top[inside] = heights[cells[inside, 0], cells[inside, 1]]
-        z = t / np.sqrt(1.0 + right[c] ** 2)  # z-depth of each sample
-        ray_h = cam.mount_height - down[:, None] * z[None, :]  # (H, T)
-        blocked = (ray_h <= top[None, :]) & (ray_h >= 0)
-        first = np.where(blocked.any(axis=1), blocked.argmax(axis=1), -1)
-        zc = np.where(first >= 0, z[np.maximum(first, 0)], np.inf)
-        floor_z = np.where(down > 0, cam.mount_height / np.maximum(down, 1e-12), np.inf)
-        zc = np.minimum(zc, floor_z)
-        zc[(zc > cam.far) | (zc < cam.near)] = 0.0
-        depth[:, c] = zc
-    return depth
 
 
 def room(width_m=10.0, height_m=10.0, res=0.1):
