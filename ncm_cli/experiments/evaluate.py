@@ -252,15 +252,21 @@ def _progress(console: Console) -> Progress:
     )
 
 
+def _column(rows: list[dict], name: str) -> list[float] | None:
+    """The rows' values of ``name``; None if there are none or any row predates the column."""
+    values = [r.get(name) for r in rows]
+    return None if not values or any(v in (None, "") for v in values) else [float(v) for v in values]
+
+
 def stall_max(rows: list[dict]) -> int | None:
-    """The longest ``longest_stall_steps`` of the rows; None if any row predates the column."""
-    values = [r.get("longest_stall_steps") for r in rows]
-    return None if not values or any(v in (None, "") for v in values) else int(max(int(float(v)) for v in values))
+    """The longest ``longest_stall_steps`` of the rows (None: a row predates the column)."""
+    values = _column(rows, "longest_stall_steps")
+    return None if values is None else int(max(values))
 
 
 def mean_goal_switches(rows: list[dict]) -> float | None:
-    values = [r.get("goal_switches") for r in rows]
-    return None if not values or any(v in (None, "") for v in values) else float(np.mean([float(v) for v in values]))
+    values = _column(rows, "goal_switches")
+    return None if values is None else float(np.mean(values))
 
 
 def group_means(rows: list[dict], key) -> dict:

@@ -84,10 +84,8 @@ def hold_on_near_tie(cost: np.ndarray, chosen: np.ndarray, keeps: np.ndarray, se
         if sub_keep[r, c]:
             held[r] = c
     own = np.arange(len(acting))  # row r of ``acting`` chose column r (slot ``slots[r]``)
-    free_cols = np.setdiff1d(own, held[held >= 0])
-    for r in np.flatnonzero(held < 0):
-        if r in free_cols:
-            held[r] = r
+    keeps_own = (held < 0) & ~np.isin(own, held)  # a row whose own new slot nobody kept takes it
+    held[keeps_own] = own[keeps_own]
     free_cols = np.setdiff1d(own, held[held >= 0])
     rest = np.flatnonzero(held < 0)
     if len(rest):
